@@ -1,0 +1,1 @@
+"""Command-line interface (thin: parses, builds the API's dataclasses, calls the API)."""

@@ -1,0 +1,259 @@
+"""``netfrac`` command line.  Heavy modules are imported inside the commands,
+so ``netfrac --help`` is instant.  Bad input exits with status 2 and one line
+naming the parameter."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import click
+
+
+class _Exit2(click.ClickException):
+    exit_code = 2
+
+    def show(self, file=None):
+        click.echo(f"error: {self.message}", err=True)
+
+
+def _fail(exc: Exception):
+    from ..errors import ParameterError
+
+    if isinstance(exc, ParameterError):
+        raise _Exit2(f"--{exc}") from None
+    raise _Exit2(str(exc)) from None
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="netfrac")
+def main():
+    """Athermal quasi-static fracture of disordered elastic spring networks."""
+
+
+@main.command()
+@click.option("--lattice", default="triangular", show_default=True, help="Lattice name.")
+@click.option("-L", "--size", type=int, default=64, show_default=True, help="Linear size L (nodes per row).")
+@click.option("-p", "--occupation", type=float, default=0.65, show_default=True, help="Bond occupation probability p.")
+@click.option("--dilution", type=click.Choice(["bernoulli", "exact"]), default="bernoulli", show_default=True)
+@click.option("--threshold", type=float, default=None, help="Rupture threshold lambda for all bonds [default: 0.03].")
+@click.option("--threshold-range", type=float, nargs=2, default=None, metavar="MIN MAX", help="Thresholds uniform on [MIN, MAX].")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--f-rms", type=float, default=1e-5, show_default=True, help="Force tolerance F_RMS (RMS and max node force).")
+@click.option("--strain-step", type=float, default=1e-3, show_default=True, help="Base strain step.")
+@click.option("--min-strain-step", type=float, default=1e-5, show_default=True, help="Smallest refined strain step.")
+@click.option("--fixed-step", is_flag=True, help="Never refine the strain step (paper Fig. S4a).")
+@click.option("--max-overshoot", type=float, default=0.0, show_default=True, help="Refine a one-bond crossing while r_max > 1 + this.")
+@click.option("--max-strain", type=float, default=10.0, show_default=True, help="Stop at this strain.")
+@click.option("--max-breaks", type=int, default=None, help="Stop after this many breaks.")
+@click.option("--dt-max", type=float, default=None, help="FIRE maximum time step [default: 0.4].")
+@click.option("--max-iter", type=int, default=None, help="FIRE iteration cap per relaxation.")
+@click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
+@click.option("--no-plot", is_flag=True, help="Do not write the pictures.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+def run(**kw):
+    """Run one simulation to failure and write its run file and pictures."""
+    from ..errors import ParameterError, RunFileError
+
+    try:
+        _run(**kw)
+    except (ParameterError, RunFileError) as exc:
+        _fail(exc)
+
+
+def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, seed, f_rms, strain_step,
+         min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
+         network_file, output, no_plot, quiet):
+    from ..errors import ParameterError
+    from ..io import read_lammps_data, write_run
+    from ..minimize import FireOptions
+    from ..network import NetworkSpec, ThresholdSpec
+    from ..network.spec import draw_thresholds
+    from ..protocol import ProtocolOptions
+    from ..simulation import simulate
+
+    if threshold is not None and threshold_range is not None:
+        raise ParameterError("threshold", "give --threshold or --threshold-range, not both")
+    thr = ThresholdSpec.uniform(*threshold_range) if threshold_range else ThresholdSpec.constant(
+        0.03 if threshold is None else threshold)
+    out = Path(output)
+    if not out.parent.exists():
+        raise ParameterError("output", f"folder {out.parent} does not exist")
+    fire_kw = {"f_rms": f_rms}
+    if dt_max is not None:
+        fire_kw.update(dt_max=dt_max, dt0=min(FireOptions().dt0, dt_max))
+    if max_iter is not None:
+        fire_kw["max_iter"] = max_iter
+    options = ProtocolOptions(
+        strain_step=strain_step, min_strain_step=min_strain_step, refine=not fixed_step,
+        max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks,
+        fire=FireOptions(**fire_kw),
+    )
+    network, source = None, None
+    if network_file is not None:
+        import hashlib
+
+        network = read_lammps_data(network_file)
+        network = network.__class__(**{**network.__dict__, "threshold": draw_thresholds(thr, network.N_in, seed)})
+        source = {"kind": "lammps-data", "file": str(network_file),
+                  "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest()}
+        spec = NetworkSpec(lattice=lattice, size=size if size % 2 == 0 and size >= 4 else 4,
+                           occupation=occupation, dilution=dilution, threshold=thr, seed=seed)
+    else:
+        spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
+                           threshold=thr, seed=seed)
+        from ..network import build_network
+
+        network = build_network(spec)  # validates L before the run starts
+
+    observers = [] if quiet else [_progress_observer()]
+    try:
+        result = simulate(spec, options, network=network, source=source, observers=observers)
+    finally:
+        for obs in observers:
+            obs.close()
+    write_run(out, result)
+    click.echo(f"wrote {out}")
+    if not no_plot:
+        from ..analysis.plots import save_run_pictures
+
+        for p in save_run_pictures(result, out.with_suffix("")):
+            click.echo(f"wrote {p}")
+    _print_summary(result)
+
+
+class _progress_observer:
+    """tqdm display: strain, stress, bonds broken, relaxations per second."""
+
+    def __init__(self):
+        import time
+
+        from tqdm import tqdm
+
+        self._time = time.perf_counter
+        self.t0 = self._time()
+        self.bar = tqdm(desc="relaxations", unit="relax", file=sys.stderr, mininterval=0.5, dynamic_ncols=True)
+        self.last = 0
+
+    def __call__(self, record, state):
+        from ..protocol import EndRecord
+
+        if isinstance(record, EndRecord):
+            return
+        self.bar.update(state.relaxations - self.last)
+        self.last = state.relaxations
+        stress = getattr(record, "stress", getattr(record, "stress_after", float("nan")))
+        self.bar.set_postfix_str(f"strain {state.strain:.5f}  stress {stress:.3e}  broken {state.n_broken}", refresh=False)
+
+    def close(self):
+        self.bar.close()
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _summary_dict(result) -> dict:
+    from ..observables import OBSERVABLE_NAMES
+
+    d = {k: _jsonable(result.observables.get(k)) for k in OBSERVABLE_NAMES}
+    d["parameters"] = result.parameters
+    d["status"] = {"status": result.status, "reason": result.reason}
+    d["seed"] = result.seed
+    d["netfrac_version"] = result.version
+    d["timing"] = {k: _jsonable(v) for k, v in result.timing.items()}
+    return d
+
+
+def _print_summary(result):
+    from ..observables import OBSERVABLE_NAMES
+
+    click.echo(f"status: {result.status} ({result.reason})")
+    for k in OBSERVABLE_NAMES:
+        v = result.observables.get(k)
+        click.echo(f"  {k:16s} {v:.6g}" if isinstance(v, float) else f"  {k:16s} {v}")
+    t = result.timing
+    if t:
+        click.echo(f"  {'wall time':16s} {t.get('wall_seconds', float('nan')):.3g} s, "
+                   f"{t.get('relaxations')} relaxations, {t.get('iterations')} FIRE iterations")
+
+
+def _load(path):
+    from ..errors import RunFileError
+    from ..io import read_run
+
+    try:
+        return read_run(path)
+    except RunFileError as exc:
+        _fail(exc)
+
+
+@main.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: observables, parameters, status.")
+@click.option("--curve", is_flag=True, help="The per-step curve as CSV.")
+@click.option("--events", is_flag=True, help="The per-break records as CSV.")
+def show(run_file, as_json, curve, events):
+    """Print a run's parameters, status and observables."""
+    result = _load(run_file)
+    if curve or events:
+        cols = (["strain", "stress", "energy", "n_broken"], result.steps) if curve else (
+            ["strain", "bond", "ratio", "stress_before", "stress_after", "iterations", "n_broken"], result.breaks)
+        names, data = cols
+        click.echo(",".join(names))
+        for row in zip(*(data[n] for n in names)):
+            click.echo(",".join(repr(v.item()) for v in row))
+        return
+    if as_json:
+        click.echo(json.dumps(_summary_dict(result), sort_keys=False))
+        return
+    p = result.parameters
+    click.echo(f"run file: {run_file} (netfrac {result.version})")
+    click.echo(f"network:  {json.dumps(p['network'])}")
+    click.echo(f"source:   {json.dumps(p['source'])}")
+    click.echo(f"protocol: {json.dumps(p['protocol'])}")
+    _print_summary(result)
+
+
+@main.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["lammps-data"]), default="lammps-data", show_default=True)
+@click.option("--state", type=click.Choice(["initial", "final"]), default="initial", show_default=True)
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="[default: RUN_STATE.data]")
+def export(run_file, fmt, state, output):
+    """Write a network state as a LAMMPS data file (atom_style bond)."""
+    from ..io import write_lammps_data
+
+    result = _load(run_file)
+    net = result.network
+    if state == "initial":
+        box, pos, bonds = net.box, net.positions, net.bonds
+    else:
+        box, pos, bonds = result.final_box, result.final_positions, net.bonds[result.final_intact]
+    out = Path(output) if output else Path(run_file).with_name(f"{Path(run_file).stem}_{state}.data")
+    write_lammps_data(out, box=box, positions=pos, bonds=bonds,
+                      title=f"netfrac {state} state of {Path(run_file).name} (strain "
+                            f"{0.0 if state == 'initial' else result.final_strain:.6g})")
+    click.echo(f"wrote {out}")
+
+
+@main.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Stem of the PNG files [default: RUN].")
+def plot(run_file, output):
+    """Write the stress-strain curve and the network picture as PNG."""
+    from ..analysis.plots import save_run_pictures
+
+    result = _load(run_file)
+    stem = Path(output) if output else Path(run_file).with_suffix("")
+    for p in save_run_pictures(result, stem):
+        click.echo(f"wrote {p}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

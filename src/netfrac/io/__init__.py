@@ -1,0 +1,7 @@
+"""File formats: the only package that imports h5py (and later pyarrow, gsd)."""
+
+from .lammps import read_lammps_data, write_lammps_data
+from .._files import atomic_path
+from .runfile import FORMAT_VERSION, read_run, write_run
+
+__all__ = ["FORMAT_VERSION", "atomic_path", "read_lammps_data", "read_run", "write_lammps_data", "write_run"]

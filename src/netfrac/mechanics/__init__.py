@@ -1,0 +1,12 @@
+"""Energy, forces and stress of a spring network (SPEC §2)."""
+
+from .springs import (
+    bond_strains,
+    energy,
+    energy_forces,
+    max_ratio,
+    stress,
+    stress_tensor,
+)
+
+__all__ = ["bond_strains", "energy", "energy_forces", "max_ratio", "stress", "stress_tensor"]

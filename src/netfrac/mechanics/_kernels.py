@@ -1,0 +1,158 @@
+"""Compiled kernels over bonds: energy, forces, virial stress, bond strains.
+
+Private: no validation, no allocation policy, no I/O; the public wrappers in
+:mod:`netfrac.mechanics.springs` do that.  All kernels take the same array
+layout (see :class:`netfrac.network.Network`) plus the ``intact`` mask, and
+work in 2D and 3D through one code path: :func:`bond_vector` returns a
+3-vector (z = 0 in 2D), which compiles to straight-line code; a loop over a
+run-time dimension was measured 1.5-3x slower.
+
+The box matrix ``box`` is upper triangular (LAMMPS convention: box vectors
+a = (Lx, 0, 0), b = (xy, Ly, 0), c = (xz, yz, Lz) as its columns), so a
+sheared box costs two extra multiply-adds per bond.
+
+Springs are harmonic with unit stiffness over rest length (mu / l0 with
+mu = 1): energy 0.5 (l - l0)^2 / l0, tension t = (l - l0) / l0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._numba import kernel
+
+
+@kernel(inline="always")
+def bond_vector(positions, box, shifts, b, i, j, three):
+    """r_ij = x_j + H s_b - x_i as a 3-tuple (z component 0 when not ``three``)."""
+    s0 = shifts[b, 0]
+    s1 = shifts[b, 1]
+    if three:
+        s2 = shifts[b, 2]
+        rx = positions[j, 0] - positions[i, 0] + box[0, 0] * s0 + box[0, 1] * s1 + box[0, 2] * s2
+        ry = positions[j, 1] - positions[i, 1] + box[1, 1] * s1 + box[1, 2] * s2
+        rz = positions[j, 2] - positions[i, 2] + box[2, 2] * s2
+    else:
+        rx = positions[j, 0] - positions[i, 0] + box[0, 0] * s0 + box[0, 1] * s1
+        ry = positions[j, 1] - positions[i, 1] + box[1, 1] * s1
+        rz = 0.0
+    return rx, ry, rz
+
+
+@kernel(inline="always")
+def spring_energy(l, l0):
+    """Energy of one harmonic spring, (mu / 2 l0) (l - l0)^2 with mu = 1."""
+    dl = l - l0
+    return 0.5 * dl * dl / l0
+
+
+@kernel(inline="always")
+def spring_tension(l, l0):
+    """Tension of one spring, t = mu (l - l0) / l0 with mu = 1 (positive when stretched)."""
+    return (l - l0) / l0
+
+
+@kernel
+def energy_forces(positions, box, bonds, shifts, rest_length, intact, forces):
+    """Total energy; node forces written into ``forces`` (overwritten)."""
+    n, d = positions.shape
+    three = d == 3
+    for a in range(n):
+        for k in range(d):
+            forces[a, k] = 0.0
+    energy = 0.0
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        rx, ry, rz = bond_vector(positions, box, shifts, b, i, j, three)
+        l = np.sqrt(rx * rx + ry * ry + rz * rz)
+        l0 = rest_length[b]
+        energy += spring_energy(l, l0)
+        # force on i along +r_ij when stretched; equal and opposite on j
+        c = spring_tension(l, l0) / l
+        forces[i, 0] += c * rx
+        forces[i, 1] += c * ry
+        forces[j, 0] -= c * rx
+        forces[j, 1] -= c * ry
+        if three:
+            forces[i, 2] += c * rz
+            forces[j, 2] -= c * rz
+    return energy
+
+
+@kernel
+def energy(positions, box, bonds, shifts, rest_length, intact):
+    """Total elastic energy H = sum_bonds (1 / 2 l0) (l - l0)^2."""
+    three = positions.shape[1] == 3
+    e = 0.0
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        rx, ry, rz = bond_vector(positions, box, shifts, b, bonds[b, 0], bonds[b, 1], three)
+        e += spring_energy(np.sqrt(rx * rx + ry * ry + rz * rz), rest_length[b])
+    return e
+
+
+@kernel
+def virial_sum(positions, box, bonds, shifts, rest_length, intact):
+    """The (d, d) sum over bonds of t r_a r_b / l (not yet divided by d V)."""
+    d = positions.shape[1]
+    three = d == 3
+    w = np.zeros((3, 3))
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        rx, ry, rz = bond_vector(positions, box, shifts, b, bonds[b, 0], bonds[b, 1], three)
+        l = np.sqrt(rx * rx + ry * ry + rz * rz)
+        c = spring_tension(l, rest_length[b]) / l
+        w[0, 0] += c * rx * rx
+        w[0, 1] += c * rx * ry
+        w[0, 2] += c * rx * rz
+        w[1, 1] += c * ry * ry
+        w[1, 2] += c * ry * rz
+        w[2, 2] += c * rz * rz
+    w[1, 0] = w[0, 1]
+    w[2, 0] = w[0, 2]
+    w[2, 1] = w[1, 2]
+    return w[:d, :d].copy()
+
+
+@kernel
+def bond_strains(positions, box, bonds, shifts, rest_length, intact, out):
+    """Bond strains s = (l - l0) / l0 into ``out``; broken bonds get -inf."""
+    three = positions.shape[1] == 3
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            out[b] = -np.inf
+            continue
+        rx, ry, rz = bond_vector(positions, box, shifts, b, bonds[b, 0], bonds[b, 1], three)
+        out[b] = (np.sqrt(rx * rx + ry * ry + rz * rz) - rest_length[b]) / rest_length[b]
+
+
+@kernel
+def max_ratio(positions, box, bonds, shifts, rest_length, threshold, intact):
+    """Largest strain/threshold ratio r = s / lambda over intact bonds.
+
+    Returns ``(bond, r_max, n_over)``: the bond with the largest ratio (ties go
+    to the lowest bond index: strict ``>`` in index order), its ratio, and the
+    number of bonds with r > 1.  ``bond = -1`` when no bond is intact.
+    Only tension breaks a bond (a compressed bond has r < 0).
+    """
+    three = positions.shape[1] == 3
+    best = -1
+    rmax = -np.inf
+    n_over = 0
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        rx, ry, rz = bond_vector(positions, box, shifts, b, bonds[b, 0], bonds[b, 1], three)
+        l0 = rest_length[b]
+        ratio = (np.sqrt(rx * rx + ry * ry + rz * rz) - l0) / l0 / threshold[b]
+        if ratio > 1.0:
+            n_over += 1
+        if ratio > rmax:
+            rmax = ratio
+            best = b
+    return best, rmax, n_over

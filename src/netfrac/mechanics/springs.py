@@ -1,0 +1,72 @@
+"""Public mechanics API over plain arrays (SPEC §2).
+
+Each function takes ``(positions, box, network, intact)``: the current node
+positions and box matrix (they change with strain and relaxation), the
+:class:`~netfrac.network.Network` for the fixed bond arrays, and the boolean
+mask of intact bonds.  The compiled kernels live in ``_kernels``; a slow,
+obvious NumPy twin of each lives in :mod:`netfrac.mechanics.reference`.
+
+Conventions (the paper's, reduced units mu = l0 = 1):
+
+- energy H = (mu / 2 l0) sum_bonds (l_ij - l0)^2;
+- tension t = mu (l - l0) / l0, positive when stretched;
+- stress, the paper's virial convention divided by the dimension d:
+  sigma_ab = (1 / (d V)) sum_bonds t_ij r_ij,a r_ij,b / l_ij,
+  with V the current box volume and r_ij the bond vector through the stored
+  image shift; sigma = sigma_yy under uniaxial load.  Positive in tension.
+  (The standard virial stress is d times this.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _kernels
+
+#: Axis of the uniaxial load (y).
+LOAD_AXIS = 1
+
+
+def _args(positions, box, network, intact):
+    return positions, box, network.bonds, network.shifts, network.rest_length, intact
+
+
+def energy(positions, box, network, intact) -> float:
+    """Elastic energy H of the intact bonds."""
+    return float(_kernels.energy(*_args(positions, box, network, intact)))
+
+
+def energy_forces(positions, box, network, intact, out=None):
+    """Energy and node forces F_i = -dH/dx_i; returns ``(H, forces)``."""
+    if out is None:
+        out = np.empty_like(positions)
+    e = _kernels.energy_forces(*_args(positions, box, network, intact), out)
+    return float(e), out
+
+
+def stress_tensor(positions, box, network, intact) -> np.ndarray:
+    """The (d, d) stress in the paper's convention, (1 / d V) sum t r_a r_b / l."""
+    d = box.shape[0]
+    volume = abs(np.linalg.det(box))
+    return _kernels.virial_sum(*_args(positions, box, network, intact)) / (d * volume)
+
+
+def stress(positions, box, network, intact, axis: int = LOAD_AXIS) -> float:
+    """sigma = sigma_yy (the paper's sigma) for ``axis = 1``."""
+    return float(stress_tensor(positions, box, network, intact)[axis, axis])
+
+
+def bond_strains(positions, box, network, intact, out=None) -> np.ndarray:
+    """Bond strains s_i = (l_i - l0) / l0 (-inf for broken bonds)."""
+    if out is None:
+        out = np.empty(network.N_in)
+    _kernels.bond_strains(*_args(positions, box, network, intact), out)
+    return out
+
+
+def max_ratio(positions, box, network, intact) -> tuple[int, float, int]:
+    """``(bond, r_max, n_over)`` for r_i = s_i / lambda_i (see ``_kernels.max_ratio``)."""
+    b, r, n = _kernels.max_ratio(
+        positions, box, network.bonds, network.shifts, network.rest_length, network.threshold, intact
+    )
+    return int(b), float(r), int(n)

@@ -1,0 +1,105 @@
+"""FIRE energy minimization (SPEC §4) and the one relaxation result type."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from . import _fire
+
+_MESSAGES = {
+    _fire.CONVERGED: "converged",
+    _fire.MAX_ITERATIONS: "iteration cap reached before the force tolerance",
+    _fire.NOT_FINITE: "forces became non-finite",
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class FireOptions:
+    """Options of the FIRE minimizer (Bitzek et al., PRL 97, 170201, 2006).
+
+    ``f_rms`` is the force tolerance F_RMS: a state is relaxed when both the
+    RMS force per node and the largest force on any node are below it (the
+    paper's criterion; the maximum criterion implies the RMS one).
+    The FIRE constants are the standard ones (N_min 5, f_inc 1.1, f_dec 0.5,
+    alpha_start 0.1, f_alpha 0.99) with dt_max = 10 dt0.  The time step must
+    stay below the symplectic stability limit 2 / sqrt(lambda_max) of the
+    Hessian: for unit springs and masses lambda_max is about 6 (limit about
+    0.82), and dt_max near 1 costs about ten times more iterations near the
+    isostatic point; the default dt_max = 0.4 is a measured sweet spot
+    (see benchmarks/).
+    """
+
+    f_rms: float = 1e-5
+    dt0: float = 0.04
+    dt_max: float = 0.4
+    n_min: int = 5
+    f_inc: float = 1.1
+    f_dec: float = 0.5
+    alpha_start: float = 0.1
+    f_alpha: float = 0.99
+    max_iter: int = 200_000
+
+    def __post_init__(self):
+        positive = {"f_rms": self.f_rms, "dt0": self.dt0, "dt_max": self.dt_max}
+        for name, v in positive.items():
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(name.replace("_", "-"), f"must be positive (got {v})")
+        if self.dt0 > self.dt_max:
+            raise ParameterError("dt0", f"must not exceed dt_max (got {self.dt0} > {self.dt_max})")
+        if not (self.f_inc > 1 and 0 < self.f_dec < 1 and 0 < self.alpha_start < 1 and 0 < self.f_alpha <= 1):
+            raise ParameterError("fire", "need f_inc > 1, 0 < f_dec < 1, 0 < alpha_start < 1, 0 < f_alpha <= 1")
+        if self.max_iter < 1 or self.n_min < 0:
+            raise ParameterError("max-iter", f"must be positive (got {self.max_iter})")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class RelaxResult:
+    """Outcome of one relaxation (the same type for every minimizer)."""
+
+    converged: bool
+    status: int
+    message: str
+    iterations: int
+    energy: float
+    rms_force: float
+    max_force: float
+
+
+class Workspace:
+    """Work arrays reused across relaxations (no allocation per relaxation)."""
+
+    def __init__(self, n_nodes: int, dim: int):
+        self.velocities = np.zeros((n_nodes, dim))
+        self.forces = np.zeros((n_nodes, dim))
+
+
+def relax(positions, box, network, intact, options: FireOptions = FireOptions(), workspace: Workspace | None = None) -> RelaxResult:
+    """Minimize the energy with FIRE; ``positions`` are updated in place.
+
+    Each call starts from rest (zero velocities, dt = dt0, alpha = alpha_start).
+    """
+    if workspace is None:
+        workspace = Workspace(*positions.shape)
+    o = options
+    status, it, e, rms, fmax = _fire.fire_relax(
+        positions, box, network.bonds, network.shifts, network.rest_length, intact,
+        workspace.velocities, workspace.forces,
+        float(o.f_rms), float(o.dt0), float(o.dt_max), int(o.n_min), float(o.f_inc),
+        float(o.f_dec), float(o.alpha_start), float(o.f_alpha), int(o.max_iter),
+    )
+    return RelaxResult(
+        converged=status == _fire.CONVERGED,
+        status=int(status),
+        message=_MESSAGES[int(status)],
+        iterations=int(it),
+        energy=float(e),
+        rms_force=float(rms),
+        max_force=float(fmax),
+    )

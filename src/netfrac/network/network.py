@@ -1,0 +1,83 @@
+"""The :class:`Network` record: the arrays the kernels work on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Network:
+    """A spring network in a periodic box (SPEC §1).
+
+    All arrays are contiguous with fixed dtypes, so every kernel is compiled
+    for one signature only:
+
+    ========================  ===============  ===============================
+    ``box``                   (d, d) float64   box matrix, columns = box vectors
+    ``positions``             (N, d) float64   node positions at rest
+    ``bonds``                 (M, 2) int32     node pairs (i, j), sorted by i
+    ``shifts``                (M, d) int8      image of j seen from i
+    ``rest_length``           (M,) float64     l0 of each spring
+    ``threshold``             (M,) float64     rupture threshold lambda_i
+    ========================  ===============  ===============================
+
+    Only the bonds kept by the dilution are stored (removed bonds cost no
+    memory traffic).  ``lattice`` and ``n_lattice_bonds`` (N_max) describe
+    where the network came from; ``N_in`` is the number of bonds at rest.
+    """
+
+    box: np.ndarray
+    positions: np.ndarray
+    bonds: np.ndarray
+    shifts: np.ndarray
+    rest_length: np.ndarray
+    threshold: np.ndarray
+    lattice: str = "custom"
+    size: int = 0
+    z_max: int = 0
+    n_lattice_bonds: int = 0
+    metadata: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        d = self.box.shape[0]
+        checks = [
+            (self.box, (d, d), np.float64),
+            (self.positions, (self.positions.shape[0], d), np.float64),
+            (self.bonds, (self.bonds.shape[0], 2), np.int32),
+            (self.shifts, (self.bonds.shape[0], d), np.int8),
+            (self.rest_length, (self.bonds.shape[0],), np.float64),
+            (self.threshold, (self.bonds.shape[0],), np.float64),
+        ]
+        for arr, shape, dtype in checks:
+            if arr.shape != shape or arr.dtype != dtype or not arr.flags.c_contiguous:
+                raise ValueError(
+                    f"network array of shape {arr.shape} / {arr.dtype} does not match {shape} / {np.dtype(dtype)}"
+                )
+
+    @property
+    def dim(self) -> int:
+        return self.box.shape[0]
+
+    @property
+    def n_nodes(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def N_in(self) -> int:
+        """Number of intact bonds at rest, N_in."""
+        return self.bonds.shape[0]
+
+    @property
+    def volume(self) -> float:
+        return float(abs(np.linalg.det(self.box)))
+
+    @property
+    def mean_threshold(self) -> float:
+        return float(self.threshold.mean()) if self.N_in else float("nan")
+
+
+def bond_vectors_at_rest(box: np.ndarray, positions: np.ndarray, bonds: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+    """Bond vectors r_ij = x_j + H s_ij - x_i (NumPy; for construction and tests)."""
+    return positions[bonds[:, 1]] + shifts.astype(np.float64) @ box.T - positions[bonds[:, 0]]

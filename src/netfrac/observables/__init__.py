@@ -1,0 +1,25 @@
+"""Observables of one run (SPEC §6), pure functions of the records."""
+
+from .observables import (
+    OBSERVABLE_NAMES,
+    RunRecords,
+    compute_observables,
+    damage,
+    hidden_length,
+    max_stress_drop,
+    peak,
+    rigidity_strain,
+    work_of_extension,
+)
+
+__all__ = [
+    "OBSERVABLE_NAMES",
+    "RunRecords",
+    "compute_observables",
+    "damage",
+    "hidden_length",
+    "max_stress_drop",
+    "peak",
+    "rigidity_strain",
+    "work_of_extension",
+]

@@ -1,0 +1,188 @@
+"""Observables of one run (SPEC §6), each a pure function of the records.
+
+Every observable has one home here, with its definition in the paper's terms
+(Dussi, Tauber & van der Gucht, "Athermal fracture of elastic networks",
+main text and Supplemental Material).  Inputs are plain arrays: the per-step
+columns (strain, stress_pre, stress, n_broken) and per-break columns
+(strain, stress_before, stress_after, n_broken), as in the run file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Observable keys, in the order ``netfrac show --json`` prints them.
+OBSERVABLE_NAMES = (
+    "sigma_c",
+    "eps_p",
+    "N_p",
+    "eps_R",
+    "delta_sigma_max",
+    "eps_dsmax",
+    "delta_eps_duct",
+    "N_in",
+    "N_f",
+    "n_f",
+    "eps_f",
+    "W_f",
+    "hidden_length",
+)
+
+
+@dataclass(frozen=True)
+class RunRecords:
+    """The record columns the observables need (NumPy arrays)."""
+
+    step_strain: np.ndarray
+    step_stress_pre: np.ndarray
+    step_stress: np.ndarray
+    step_n_broken: np.ndarray
+    break_strain: np.ndarray
+    break_stress_before: np.ndarray
+    break_stress_after: np.ndarray
+    break_n_broken: np.ndarray
+
+    @classmethod
+    def from_columns(cls, steps: dict, breaks: dict) -> "RunRecords":
+        f = lambda a, t=np.float64: np.asarray(a, dtype=t)  # noqa: E731
+        return cls(
+            step_strain=f(steps["strain"]),
+            step_stress_pre=f(steps["stress_pre"]),
+            step_stress=f(steps["stress"]),
+            step_n_broken=f(steps["n_broken"], np.int64),
+            break_strain=f(breaks["strain"]),
+            break_stress_before=f(breaks["stress_before"]),
+            break_stress_after=f(breaks["stress_after"]),
+            break_n_broken=f(breaks["n_broken"], np.int64),
+        )
+
+
+def rigidity_strain(strain, stress, threshold: float = 1e-4) -> float:
+    """eps_R: the first recorded strain at which sigma > ``threshold``.
+
+    The paper: "a network is defined rigid if sigma is greater than a small
+    value (1e-4) and eps_R is the first strain for which this condition is
+    satisfied".  Evaluated on the per-step curve; nan if never rigid.
+    """
+    strain = np.asarray(strain)
+    idx = np.flatnonzero(np.asarray(stress) > threshold)
+    return float(strain[idx[0]]) if idx.size else math.nan
+
+
+def peak(records: RunRecords) -> tuple[float, float, int]:
+    """(sigma_c, eps_p, N_p): the largest stress of any relaxed state, its
+    strain, and the number of bonds broken up to it.
+
+    Candidates are every relaxed state the protocol visited: each accepted
+    strain step before its avalanche (``stress_pre``) and after it
+    (``stress``), and the state after every single break.  Including the
+    pre-break state is what catches a brittle peak, where the first break at
+    a strain already starts the final avalanche.  On ties the earliest state
+    wins.
+    """
+    r = records
+    # state before the avalanche at step k has the previous step's n_broken
+    pre_broken = np.concatenate([[0], r.step_n_broken[:-1]]) if r.step_n_broken.size else r.step_n_broken
+    stress = np.concatenate([r.step_stress_pre, r.break_stress_after, r.step_stress])
+    strain = np.concatenate([r.step_strain, r.break_strain, r.step_strain])
+    broken = np.concatenate([pre_broken, r.break_n_broken, r.step_n_broken])
+    # order states chronologically: by strain, then by bonds broken
+    order = np.lexsort((broken, strain))
+    k = order[int(np.argmax(stress[order]))]
+    return float(stress[k]), float(strain[k]), int(broken[k])
+
+
+def max_stress_drop(strain, stress, slope_threshold: float = 0.0) -> tuple[float, float]:
+    """(Delta sigma_max, eps_dsmax), following Bonfanti et al. (2018).
+
+    On the per-step curve (eps_k, sigma_k): take the maximal runs of
+    consecutive intervals on which the slope d sigma / d eps is below
+    ``-slope_threshold`` (default 0: every decreasing interval); the drop of a
+    run is sigma at its start minus sigma at its end; return the largest drop
+    and the strain where that run ends.  (0, nan) if the curve never drops.
+    """
+    eps = np.asarray(strain, dtype=np.float64)
+    sig = np.asarray(stress, dtype=np.float64)
+    if eps.size < 2:
+        return 0.0, math.nan
+    de = np.diff(eps)
+    ds = np.diff(sig)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(de > 0, ds / np.where(de > 0, de, 1.0), np.where(ds < 0, -np.inf, 0.0))
+    falling = slope < -slope_threshold
+    best, best_end = 0.0, math.nan
+    k = 0
+    n = falling.size
+    while k < n:
+        if not falling[k]:
+            k += 1
+            continue
+        start = k
+        while k < n and falling[k]:
+            k += 1
+        drop = sig[start] - sig[k]
+        if drop > best:
+            best, best_end = float(drop), float(eps[k])
+    return best, best_end
+
+
+def work_of_extension(strain, stress) -> float:
+    """W_f: integral of sigma d eps along the per-step curve up to failure
+    (trapezoid rule; the curve ends at failure)."""
+    eps = np.asarray(strain, dtype=np.float64)
+    sig = np.asarray(stress, dtype=np.float64)
+    if eps.size < 2:
+        return 0.0
+    return float(np.sum(0.5 * (sig[1:] + sig[:-1]) * np.diff(eps)))
+
+
+def damage(n_broken_at_failure: int, n_in: int) -> float:
+    """n_f = N_f / N_in: fraction of the bonds intact at rest that broke by failure."""
+    return n_broken_at_failure / n_in if n_in else math.nan
+
+
+def hidden_length(eps_p: float, eps_R: float, mean_threshold: float) -> float:
+    """(eps_p - eps_R) / <lambda>: the strain the rigid network takes from
+    rigidity to its peak, in units of the (mean) bond stretchability."""
+    return (eps_p - eps_R) / mean_threshold
+
+
+def compute_observables(
+    records: RunRecords,
+    *,
+    n_in: int,
+    mean_threshold: float,
+    failed: bool,
+    rigidity_threshold: float = 1e-4,
+    slope_threshold: float = 0.0,
+) -> dict:
+    """All observables of SPEC §6 as a dict keyed by :data:`OBSERVABLE_NAMES`.
+
+    ``failed`` says whether the run reached failure; N_f, n_f and eps_f are
+    nan otherwise (a run stopped early has not failed), and W_f then
+    integrates the curve recorded so far.
+    """
+    r = records
+    sigma_c, eps_p, n_p = peak(r)
+    eps_R = rigidity_strain(r.step_strain, r.step_stress, rigidity_threshold)
+    dsm, eps_dsm = max_stress_drop(r.step_strain, r.step_stress, slope_threshold)
+    n_f = int(r.step_n_broken[-1]) if failed else math.nan
+    out = {
+        "sigma_c": sigma_c,
+        "eps_p": eps_p,
+        "N_p": n_p,
+        "eps_R": eps_R,
+        "delta_sigma_max": dsm,
+        "eps_dsmax": eps_dsm,
+        "delta_eps_duct": eps_dsm - eps_p,
+        "N_in": int(n_in),
+        "N_f": n_f,
+        "n_f": damage(n_f, n_in) if failed else math.nan,
+        "eps_f": float(r.step_strain[-1]) if failed else math.nan,
+        "W_f": work_of_extension(r.step_strain, r.step_stress),
+        "hidden_length": hidden_length(eps_p, eps_R, mean_threshold),
+    }
+    return out

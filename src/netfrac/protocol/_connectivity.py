@@ -1,0 +1,67 @@
+"""Compiled union-find with periodic image offsets (failure detection)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._numba import kernel
+
+
+@kernel(inline="always")
+def _find(parent, offset, stack, a, acc):
+    """Root of ``a``; ``acc`` receives the image offset of ``a`` relative to it.
+
+    ``offset[x]`` is the periodic image of x relative to ``parent[x]``.  Full
+    path compression: every node on the path is re-pointed at the root with
+    its offset composed along the path.
+    """
+    d = acc.shape[0]
+    depth = 0
+    x = a
+    while parent[x] != x:
+        stack[depth] = x
+        depth += 1
+        x = parent[x]
+    root = x
+    # walk back from the node nearest the root: its parent already is the root
+    for t in range(depth - 2, -1, -1):
+        y = stack[t]
+        p = parent[y]
+        for k in range(d):
+            offset[y, k] += offset[p, k]
+        parent[y] = root
+    for k in range(d):
+        acc[k] = offset[a, k] if a != root else 0
+    return root
+
+
+@kernel
+def wraps(n_nodes, bonds, shifts, intact, axis):
+    """True if some cluster of intact bonds wraps the periodic ``axis``.
+
+    Union-find over the intact bonds, tracking for every node the periodic
+    image it sits in relative to its root.  A bond (i, j, s) inside one
+    cluster closes a cycle with winding vector w = o_i + s - o_j; the cluster
+    wraps ``axis`` iff some cycle has w[axis] != 0 (the fundamental cycles
+    found by the union-find generate all cycles, so none is missed).
+    """
+    d = shifts.shape[1]
+    parent = np.arange(n_nodes)
+    offset = np.zeros((n_nodes, d), dtype=np.int64)
+    stack = np.empty(n_nodes, dtype=np.int64)
+    oi = np.zeros(d, dtype=np.int64)
+    oj = np.zeros(d, dtype=np.int64)
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        ri = _find(parent, offset, stack, i, oi)
+        rj = _find(parent, offset, stack, j, oj)
+        if ri != rj:
+            parent[rj] = ri
+            for k in range(d):
+                offset[rj, k] = oi[k] + shifts[b, k] - oj[k]
+        elif oi[axis] + shifts[b, axis] - oj[axis] != 0:
+            return True
+    return False

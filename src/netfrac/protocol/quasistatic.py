@@ -1,0 +1,227 @@
+"""The athermal quasi-static protocol (SPEC §5), as a generator of records.
+
+    for record in quasistatic(network, ProtocolOptions()):
+        ...   # StepRecord / BreakRecord, the last one an EndRecord
+
+The generator does no I/O; writers, progress bars and tests observe the
+records.  Its mutable state (:class:`ProtocolState`) is exposed so that the
+caller can read the current configuration (and, later, checkpoint it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Iterator
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..mechanics import max_ratio, stress
+from ..minimize import FireOptions, relax
+from ..minimize.fire import RelaxResult, Workspace
+from .connectivity import spans
+from .loading import make_loading
+from .records import BreakRecord, EndRecord, StepRecord
+
+# Relative slack when comparing strain steps: d_eps is divided by 10 in
+# floating point, so 1e-3 / 10 / 10 must still count as equal to 1e-5.
+_STEP_SLACK = 1e-9
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProtocolOptions:
+    """Options of the quasi-static protocol (SPEC §5).
+
+    strain_step:      base strain increment d_eps (paper: 1e-3).
+    min_strain_step:  smallest refined increment d_eps_min (paper: 1e-5).
+    refine:           undo-and-refine rule on; ``False`` gives the paper's
+                      fixed-step protocol (Fig. S4a).
+    max_overshoot:    a strain step that puts exactly one bond over threshold
+                      is still refined while its ratio exceeds
+                      1 + max_overshoot.  The default 0 locates the onset of
+                      every avalanche to within d_eps_min, approached from
+                      below; ``inf`` refines only when two or more bonds
+                      cross at once.
+    max_strain:       stop (status "stopped") once eps reaches this.
+    max_breaks:       stop after this many broken bonds (``None``: no limit).
+    loading:          loading mode (SPEC §3); "uniaxial" for now.
+    fire:             minimizer options, F_RMS included.
+    """
+
+    strain_step: float = 1e-3
+    min_strain_step: float = 1e-5
+    refine: bool = True
+    max_overshoot: float = 0.0
+    max_strain: float = 10.0
+    max_breaks: int | None = None
+    loading: str = "uniaxial"
+    fire: FireOptions = field(default_factory=FireOptions)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.strain_step) and self.strain_step > 0):
+            raise ParameterError("strain-step", f"must be positive (got {self.strain_step})")
+        if not (math.isfinite(self.min_strain_step) and self.min_strain_step > 0):
+            raise ParameterError("min-strain-step", f"must be positive (got {self.min_strain_step})")
+        if self.min_strain_step > self.strain_step:
+            raise ParameterError(
+                "min-strain-step",
+                f"must not exceed --strain-step (got {self.min_strain_step} > {self.strain_step})",
+            )
+        if not (self.max_overshoot >= 0):
+            raise ParameterError("max-overshoot", f"must be >= 0 (got {self.max_overshoot})")
+        if not (self.max_strain > 0):
+            raise ParameterError("max-strain", f"must be positive (got {self.max_strain})")
+        if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
+            raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["fire"] = self.fire.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ProtocolOptions":
+        d = dict(d)
+        d["fire"] = FireOptions(**d["fire"])
+        return cls(**d)
+
+
+@dataclass
+class ProtocolState:
+    """The evolving configuration: node positions, box, intact bonds, strain."""
+
+    positions: np.ndarray
+    box: np.ndarray
+    intact: np.ndarray
+    strain: float = 0.0
+    n_broken: int = 0
+    relaxations: int = 0
+    iterations: int = 0
+
+    @classmethod
+    def at_rest(cls, network) -> "ProtocolState":
+        return cls(
+            positions=network.positions.copy(),
+            box=network.box.copy(),
+            intact=np.ones(network.N_in, dtype=bool),
+        )
+
+
+def _not_converged(res: RelaxResult, where: str) -> EndRecord:
+    return EndRecord(
+        "failed",
+        f"relaxation did not converge {where}: {res.message} after {res.iterations} "
+        f"iterations (rms force {res.rms_force:.3g}, max force {res.max_force:.3g})",
+    )
+
+
+def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: ProtocolState | None = None) -> Iterator:
+    """Strain ``network`` quasi-statically until it fails (SPEC §5).
+
+    Repeat: (1) save the state, add d_eps, map affinely, relax; (2) compute
+    r_i = s_i / lambda_i; (3) if no r_i > 1, accept and record the step,
+    keeping the current d_eps; (4) if bonds are over threshold and the step
+    may be refined (two or more over, or the top one over by more than
+    ``max_overshoot``, and d_eps > d_eps_min), restore and retry with
+    d_eps / 10; otherwise accept the strain and break bonds one at a time,
+    largest r first (ties to the lowest bond index), relaxing at fixed strain
+    after each, until none is over threshold; then d_eps returns to the base.
+    (5) After every break, the network has failed when no cluster of intact
+    bonds wraps the loading axis: the run ends there, after one last
+    relaxation so the final state and stress are relaxed too.
+
+    Yields a StepRecord at eps = 0 first, then StepRecords and BreakRecords,
+    and finally one EndRecord.
+    """
+    opts = options
+    fire = opts.fire
+    st = state if state is not None else ProtocolState.at_rest(network)
+    loading = make_loading(opts.loading, network.box)
+    axis = loading.axis
+    ws = Workspace(network.n_nodes, network.dim)
+
+    def do_relax() -> RelaxResult:
+        res = relax(st.positions, st.box, network, st.intact, fire, ws)
+        st.relaxations += 1
+        st.iterations += res.iterations
+        return res
+
+    def sigma() -> float:
+        return stress(st.positions, st.box, network, st.intact, axis)
+
+    res = do_relax()
+    if not res.converged:
+        yield _not_converged(res, "at rest")
+        return
+    yield StepRecord(st.strain, sigma(), sigma(), res.energy, st.n_broken, res.iterations, 0, 0)
+    if not spans(network, st.intact, axis):
+        yield EndRecord("completed", "the network does not span the loading direction at rest")
+        return
+
+    base = opts.strain_step
+    d_eps = base
+    min_step = opts.min_strain_step * (1.0 + _STEP_SLACK)
+    n_rejected = 0
+    rejected_iterations = 0
+    while True:
+        if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
+            yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
+            return
+        saved_positions = st.positions.copy()
+        saved_box = st.box.copy()
+        new_strain = st.strain + d_eps
+        loading.apply(st.positions, st.box, new_strain)
+        res = do_relax()
+        if not res.converged:
+            yield _not_converged(res, f"at strain {new_strain:.6g}")
+            return
+        best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+        if n_over == 0:
+            st.strain = new_strain
+            s = sigma()
+            yield StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations, n_rejected, rejected_iterations)
+            n_rejected = rejected_iterations = 0
+            continue
+        if opts.refine and d_eps > min_step and (n_over > 1 or r_max > 1.0 + opts.max_overshoot):
+            st.positions[...] = saved_positions
+            st.box[...] = saved_box
+            d_eps /= 10.0
+            n_rejected += 1
+            rejected_iterations += res.iterations
+            continue
+
+        # accept the strain; avalanche at fixed strain, one bond at a time
+        st.strain = new_strain
+        step_iterations = res.iterations
+        stress_pre = sigma()
+        stress_now = stress_pre
+        energy_now = res.energy
+        end = None
+        while n_over > 0:
+            st.intact[best] = False
+            st.n_broken += 1
+            failed = not spans(network, st.intact, axis)
+            res = do_relax()
+            stress_after = sigma()
+            yield BreakRecord(st.strain, best, r_max, stress_now, stress_after, res.iterations, st.n_broken)
+            stress_now = stress_after
+            energy_now = res.energy
+            if not res.converged:
+                end = _not_converged(res, f"after breaking bond {best} at strain {st.strain:.6g}")
+                break
+            if failed:
+                end = EndRecord("completed", "the network broke in two: no cluster spans the loading direction")
+                break
+            if opts.max_breaks is not None and st.n_broken >= opts.max_breaks:
+                end = EndRecord("stopped", f"maximum number of breaks {opts.max_breaks} reached")
+                break
+            best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+        yield StepRecord(
+            st.strain, stress_pre, stress_now, energy_now, st.n_broken, step_iterations, n_rejected, rejected_iterations
+        )
+        n_rejected = rejected_iterations = 0
+        d_eps = base
+        if end is not None:
+            yield end
+            return

@@ -1,0 +1,63 @@
+"""The result of one run: what the run file holds, as plain arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .network import Network
+from .protocol.records import BreakRecord, StepRecord, columns
+
+STATUSES = ("completed", "stopped", "failed")
+
+
+def records_to_columns(records: list, cls) -> dict[str, np.ndarray]:
+    """Column arrays (one per record field) from a list of records."""
+    out = {}
+    for name in columns(cls):
+        values = [getattr(r, name) for r in records]
+        ints = name in ("n_broken", "iterations", "n_rejected", "rejected_iterations", "bond")
+        out[name] = np.asarray(values, dtype=np.int64 if ints else np.float64)
+    return out
+
+
+def empty_columns(cls) -> dict[str, np.ndarray]:
+    return records_to_columns([], cls)
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced.
+
+    parameters:  JSON-able dict: {"network": ..., "protocol": ..., "source": ...}.
+    network:     the initial network (positions, bonds, shifts, thresholds).
+    steps:       per-step columns (see :class:`~netfrac.protocol.StepRecord`).
+    breaks:      per-break columns (see :class:`~netfrac.protocol.BreakRecord`).
+    final_positions, final_box, final_intact, final_strain: last state.
+    observables: SPEC §6 observables (see :mod:`netfrac.observables`).
+    status, reason: "completed" / "stopped" / "failed" and why.
+    """
+
+    parameters: dict
+    network: Network
+    steps: dict
+    breaks: dict
+    final_positions: np.ndarray
+    final_box: np.ndarray
+    final_intact: np.ndarray
+    final_strain: float
+    observables: dict
+    status: str
+    reason: str
+    seed: int
+    version: str
+    timing: dict = field(default_factory=dict)
+
+    @property
+    def curve(self) -> tuple[np.ndarray, np.ndarray]:
+        """The per-step curve (strain, stress after the avalanche)."""
+        return self.steps["strain"], self.steps["stress"]
+
+
+__all__ = ["RunResult", "STATUSES", "records_to_columns", "empty_columns", "StepRecord", "BreakRecord"]
