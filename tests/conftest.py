@@ -1,0 +1,64 @@
+"""Shared fixtures: factories that build small systems on demand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import settings
+
+from netfrac.network import Network, NetworkSpec, ThresholdSpec, build_network
+
+# Property tests are derandomized: CI must be repeatable.
+settings.register_profile("netfrac", derandomize=True, deadline=None, max_examples=15)
+settings.load_profile("netfrac")
+
+
+@pytest.fixture
+def make_network():
+    """Factory: a diluted triangular network (keyword arguments of NetworkSpec)."""
+
+    def make(size=8, occupation=1.0, seed=0, threshold=0.03, **kw) -> Network:
+        thr = threshold if isinstance(threshold, ThresholdSpec) else ThresholdSpec.constant(threshold)
+        return build_network(NetworkSpec(size=size, occupation=occupation, seed=seed, threshold=thr, **kw))
+
+    return make
+
+
+def chain_network(x_columns, n_nodes: int, thresholds, *, width: float = 10.0) -> Network:
+    """Vertical chains of unit springs wrapping the periodic y direction.
+
+    One chain of ``n_nodes`` nodes (and as many bonds, the last through the
+    periodic boundary) at each x in ``x_columns``; the box is ``width`` x
+    ``n_nodes``.  Under uniaxial strain every bond of a chain stretches by
+    exactly the imposed strain, and the affine state is in equilibrium.
+    """
+    positions, bonds, shifts = [], [], []
+    for c, x in enumerate(x_columns):
+        base = c * n_nodes
+        for k in range(n_nodes):
+            positions.append((x, float(k)))
+            last = k == n_nodes - 1
+            bonds.append((base + k, base + (0 if last else k + 1)))
+            shifts.append((0, 1 if last else 0))
+    bonds = np.array(bonds, dtype=np.int32)
+    shifts = np.array(shifts, dtype=np.int8)
+    # orient i < j as the lattice builder does
+    flip = bonds[:, 0] > bonds[:, 1]
+    bonds[flip] = bonds[flip][:, ::-1]
+    shifts[flip] = -shifts[flip]
+    m = len(bonds)
+    return Network(
+        box=np.diag([width, float(n_nodes)]),
+        positions=np.array(positions, dtype=np.float64),
+        bonds=np.ascontiguousarray(bonds),
+        shifts=np.ascontiguousarray(shifts),
+        rest_length=np.ones(m),
+        threshold=np.ascontiguousarray(np.broadcast_to(np.asarray(thresholds, dtype=np.float64), (m,))),
+        lattice="chains",
+        n_lattice_bonds=m,
+    )
+
+
+@pytest.fixture
+def make_chains():
+    return chain_network
