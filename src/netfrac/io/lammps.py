@@ -174,6 +174,8 @@ def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
     # minimum image in fractional coordinates
     inv = np.linalg.inv(box)
     frac = (positions[bj] - positions[bi]) @ inv.T
+    if np.any(np.isclose(np.abs(frac - np.round(frac)), 0.5, rtol=0, atol=1e-9)):
+        raise _bad(path, "a bond spans half the box: its periodic image is ambiguous")
     shifts = -np.round(frac).astype(np.int64)
     if np.any(np.abs(shifts) > 1):
         raise _bad(path, "bond longer than the box")
