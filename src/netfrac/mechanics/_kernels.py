@@ -83,6 +83,49 @@ def energy_forces(positions, box, bonds, shifts, rest_length, intact, forces):
 
 
 @kernel
+def add_forces(positions, box, bonds, shifts, inv_rest, intact, forces):
+    """Add the spring forces to ``forces`` (the hot kernel of the minimizer).
+
+    Same physics as :func:`energy_forces`, arranged for speed: no energy,
+    the box entries hoisted out of the loop (Numba cannot prove that
+    ``forces`` does not alias ``box``), and one division per bond through
+    t / l = (l - l0) / (l0 l) = 1/l0 - 1/l with ``inv_rest`` = 1/l0.
+    ``forces`` must be zeroed by the caller (the minimizer zeroes it inside
+    its update pass, saving a pass over memory).
+    """
+    three = positions.shape[1] == 3
+    h00 = box[0, 0]
+    h01 = box[0, 1]
+    h11 = box[1, 1]
+    h02 = box[0, 2] if three else 0.0
+    h12 = box[1, 2] if three else 0.0
+    h22 = box[2, 2] if three else 0.0
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        s0 = shifts[b, 0]
+        s1 = shifts[b, 1]
+        if three:
+            s2 = shifts[b, 2]
+            rx = positions[j, 0] - positions[i, 0] + h00 * s0 + h01 * s1 + h02 * s2
+            ry = positions[j, 1] - positions[i, 1] + h11 * s1 + h12 * s2
+            rz = positions[j, 2] - positions[i, 2] + h22 * s2
+            c = inv_rest[b] - 1.0 / np.sqrt(rx * rx + ry * ry + rz * rz)
+            forces[i, 2] += c * rz
+            forces[j, 2] -= c * rz
+        else:
+            rx = positions[j, 0] - positions[i, 0] + h00 * s0 + h01 * s1
+            ry = positions[j, 1] - positions[i, 1] + h11 * s1
+            c = inv_rest[b] - 1.0 / np.sqrt(rx * rx + ry * ry)
+        forces[i, 0] += c * rx
+        forces[i, 1] += c * ry
+        forces[j, 0] -= c * rx
+        forces[j, 1] -= c * ry
+
+
+@kernel
 def energy(positions, box, bonds, shifts, rest_length, intact):
     """Total elastic energy H = sum_bonds (1 / 2 l0) (l - l0)^2."""
     three = positions.shape[1] == 3

@@ -24,6 +24,12 @@ class FireOptions:
     ``f_rms`` is the force tolerance F_RMS: a state is relaxed when both the
     RMS force per node and the largest force on any node are below it (the
     paper's criterion; the maximum criterion implies the RMS one).
+    ``max_force_criterion=False`` drops the maximum criterion (RMS only, as
+    LAMMPS-style force-norm tolerances do; for comparisons, not the default).
+    ``variant`` 1 is FIRE (Bitzek et al. 2006), 2 is FIRE 2.0 (Guenole et
+    al., Comput. Mater. Sci. 175, 109584, 2020: mixing after the velocity
+    update, a half step back on P <= 0, no time-step decrease in the first
+    ``n_min`` steps, dt >= ``dt_min``).
     The FIRE constants are the standard ones (N_min 5, f_inc 1.1, f_dec 0.5,
     alpha_start 0.1, f_alpha 0.99) with dt_max = 10 dt0.  The time step must
     stay below the symplectic stability limit 2 / sqrt(lambda_max) of the
@@ -34,6 +40,8 @@ class FireOptions:
     """
 
     f_rms: float = 1e-5
+    max_force_criterion: bool = True
+    variant: int = 1
     dt0: float = 0.04
     dt_max: float = 0.4
     n_min: int = 5
@@ -42,6 +50,7 @@ class FireOptions:
     alpha_start: float = 0.1
     f_alpha: float = 0.99
     max_iter: int = 200_000
+    dt_min: float = 0.0
 
     def __post_init__(self):
         positive = {"f_rms": self.f_rms, "dt0": self.dt0, "dt_max": self.dt_max}
@@ -52,6 +61,8 @@ class FireOptions:
             raise ParameterError("dt0", f"must not exceed dt_max (got {self.dt0} > {self.dt_max})")
         if not (self.f_inc > 1 and 0 < self.f_dec < 1 and 0 < self.alpha_start < 1 and 0 < self.f_alpha <= 1):
             raise ParameterError("fire", "need f_inc > 1, 0 < f_dec < 1, 0 < alpha_start < 1, 0 < f_alpha <= 1")
+        if self.variant not in (1, 2):
+            raise ParameterError("fire-variant", f"must be 1 or 2 (got {self.variant})")
         if self.max_iter < 1 or self.n_min < 0:
             raise ParameterError("max-iter", f"must be positive (got {self.max_iter})")
 
@@ -73,11 +84,15 @@ class RelaxResult:
 
 
 class Workspace:
-    """Work arrays reused across relaxations (no allocation per relaxation)."""
+    """Work arrays of one network, reused across relaxations (no allocation
+    per relaxation): velocities, forces, and the inverse rest lengths 1/l0
+    the force kernel multiplies by."""
 
-    def __init__(self, n_nodes: int, dim: int):
-        self.velocities = np.zeros((n_nodes, dim))
-        self.forces = np.zeros((n_nodes, dim))
+    def __init__(self, network):
+        self.network = network
+        self.velocities = np.zeros((network.n_nodes, network.dim))
+        self.forces = np.zeros((network.n_nodes, network.dim))
+        self.inv_rest = 1.0 / network.rest_length
 
 
 def relax(positions, box, network, intact, options: FireOptions = FireOptions(), workspace: Workspace | None = None) -> RelaxResult:
@@ -85,13 +100,14 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
 
     Each call starts from rest (zero velocities, dt = dt0, alpha = alpha_start).
     """
-    if workspace is None:
-        workspace = Workspace(*positions.shape)
+    if workspace is None or workspace.network is not network:
+        workspace = Workspace(network)
     o = options
     status, it, e, rms, fmax = _fire.fire_relax(
-        positions, box, network.bonds, network.shifts, network.rest_length, intact,
+        positions, box, network.bonds, network.shifts, network.rest_length, workspace.inv_rest, intact,
         workspace.velocities, workspace.forces,
-        float(o.f_rms), float(o.dt0), float(o.dt_max), int(o.n_min), float(o.f_inc),
+        float(o.f_rms), bool(o.max_force_criterion), int(o.variant), float(o.dt0), float(o.dt_max),
+        float(o.dt_min), int(o.n_min), float(o.f_inc),
         float(o.f_dec), float(o.alpha_start), float(o.f_alpha), int(o.max_iter),
     )
     return RelaxResult(

@@ -28,6 +28,8 @@ from .records import BreakRecord, EndRecord, StepRecord
 # floating point, so 1e-3 / 10 / 10 must still count as equal to 1e-5.
 _STEP_SLACK = 1e-9
 
+PREDICTORS = ("secant", "affine")
+
 
 @dataclass(frozen=True, kw_only=True)
 class ProtocolOptions:
@@ -45,6 +47,14 @@ class ProtocolOptions:
                       cross at once.
     max_strain:       stop (status "stopped") once eps reaches this.
     max_breaks:       stop after this many broken bonds (``None``: no limit).
+    predictor:        start of each strain-step relaxation.  "affine": the
+                      affine map of the last relaxed state (SPEC §5.1).
+                      "secant": the affine map plus the non-affine
+                      displacement of the last relaxation at this
+                      configuration (accepted step or rejected try), scaled
+                      linearly to the new step; reset by every break.  Both
+                      relax to the same F_RMS; the start only changes how many
+                      iterations that takes.
     loading:          loading mode (SPEC §3); "uniaxial" for now.
     fire:             minimizer options, F_RMS included.
     """
@@ -55,6 +65,7 @@ class ProtocolOptions:
     max_overshoot: float = 0.0
     max_strain: float = 10.0
     max_breaks: int | None = None
+    predictor: str = "secant"
     loading: str = "uniaxial"
     fire: FireOptions = field(default_factory=FireOptions)
 
@@ -72,6 +83,8 @@ class ProtocolOptions:
             raise ParameterError("max-overshoot", f"must be >= 0 (got {self.max_overshoot})")
         if not (self.max_strain > 0):
             raise ParameterError("max-strain", f"must be positive (got {self.max_strain})")
+        if self.predictor not in PREDICTORS:
+            raise ParameterError("predictor", f"must be one of {PREDICTORS} (got {self.predictor!r})")
         if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
 
@@ -139,7 +152,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     st = state if state is not None else ProtocolState.at_rest(network)
     loading = make_loading(opts.loading, network.box)
     axis = loading.axis
-    ws = Workspace(network.n_nodes, network.dim)
+    ws = Workspace(network)
 
     def do_relax() -> RelaxResult:
         res = relax(st.positions, st.box, network, st.intact, fire, ws)
@@ -164,6 +177,9 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     min_step = opts.min_strain_step * (1.0 + _STEP_SLACK)
     n_rejected = 0
     rejected_iterations = 0
+    use_secant = opts.predictor == "secant"
+    secant = None  # non-affine displacement of the last relaxation, unbroken since
+    secant_step = base
     while True:
         if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
             yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
@@ -172,10 +188,18 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         saved_box = st.box.copy()
         new_strain = st.strain + d_eps
         loading.apply(st.positions, st.box, new_strain)
+        if use_secant:
+            affine_start = st.positions.copy()
+            if secant is not None:
+                st.positions += (d_eps / secant_step) * secant
         res = do_relax()
         if not res.converged:
             yield _not_converged(res, f"at strain {new_strain:.6g}")
             return
+        if use_secant:
+            # the non-affine displacement of this step, for the next one
+            secant = st.positions - affine_start
+            secant_step = d_eps
         best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
         if n_over == 0:
             st.strain = new_strain
@@ -222,6 +246,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         )
         n_rejected = rejected_iterations = 0
         d_eps = base
+        secant = None
         if end is not None:
             yield end
             return
