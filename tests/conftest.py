@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from netfrac.network import Network, NetworkSpec, ThresholdSpec, build_network
+from netfrac.network import Network, NetworkSpec, ThresholdSpec, build_network, canonical_bond_order
 
 # Property tests are derandomized: CI must be repeatable.
 settings.register_profile("netfrac", derandomize=True, deadline=None, max_examples=15)
@@ -31,6 +31,9 @@ def chain_network(x_columns, n_nodes: int, thresholds, *, width: float = 10.0) -
     periodic boundary) at each x in ``x_columns``; the box is ``width`` x
     ``n_nodes``.  Under uniaxial strain every bond of a chain stretches by
     exactly the imposed strain, and the affine state is in equilibrium.
+    ``thresholds`` are given per bond in creation order (chain by chain, bond
+    k joining node k to k + 1); ``metadata["input_bond_index"]`` maps the
+    network's canonical bond ids back to that order (see :func:`bond_id`).
     """
     positions, bonds, shifts = [], [], []
     for c, x in enumerate(x_columns):
@@ -40,23 +43,25 @@ def chain_network(x_columns, n_nodes: int, thresholds, *, width: float = 10.0) -
             last = k == n_nodes - 1
             bonds.append((base + k, base + (0 if last else k + 1)))
             shifts.append((0, 1 if last else 0))
-    bonds = np.array(bonds, dtype=np.int32)
-    shifts = np.array(shifts, dtype=np.int8)
-    # orient i < j as the lattice builder does
-    flip = bonds[:, 0] > bonds[:, 1]
-    bonds[flip] = bonds[flip][:, ::-1]
-    shifts[flip] = -shifts[flip]
+    order, bonds, shifts = canonical_bond_order(np.array(bonds), np.array(shifts))
     m = len(bonds)
+    thresholds = np.broadcast_to(np.asarray(thresholds, dtype=np.float64), (m,))[order]
     return Network(
         box=np.diag([width, float(n_nodes)]),
         positions=np.array(positions, dtype=np.float64),
-        bonds=np.ascontiguousarray(bonds),
-        shifts=np.ascontiguousarray(shifts),
+        bonds=bonds,
+        shifts=shifts,
         rest_length=np.ones(m),
-        threshold=np.ascontiguousarray(np.broadcast_to(np.asarray(thresholds, dtype=np.float64), (m,))),
+        threshold=np.ascontiguousarray(thresholds),
         lattice="chains",
         n_lattice_bonds=m,
+        metadata={"input_bond_index": order},
     )
+
+
+def bond_id(network: Network, input_index: int) -> int:
+    """Canonical id of the bond created as number ``input_index``."""
+    return int(np.flatnonzero(network.metadata["input_bond_index"] == input_index)[0])
 
 
 @pytest.fixture

@@ -113,7 +113,10 @@ Bonds
     assert net.dim == 2 and net.N_in == 3 and net.n_nodes == 3
     np.testing.assert_allclose(net.rest_length, 1.0)
     np.testing.assert_allclose(np.diag(net.box), [3.0, 2.0])
-    assert net.shifts[:, 0].tolist() == [0, 0, 1]
+    # canonical order: (1,2), (1,3) through the boundary, (2,3)
+    assert net.bonds.tolist() == [[0, 1], [0, 2], [1, 2]]
+    assert net.shifts[:, 0].tolist() == [0, -1, 0]
+    assert net.metadata["file_bond_index"].tolist() == [0, 2, 1]
     from netfrac.protocol import spans
 
     assert spans(net, np.ones(3, bool), axis=0) and not spans(net, np.ones(3, bool), axis=1)

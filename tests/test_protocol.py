@@ -11,6 +11,8 @@ from netfrac.network import NetworkSpec
 from netfrac.protocol import BreakRecord, EndRecord, ProtocolOptions, StepRecord, quasistatic
 from netfrac.simulation import simulate
 
+from conftest import bond_id
+
 
 def collect(network, options):
     steps, breaks, end = [], [], None
@@ -66,7 +68,7 @@ def test_refinement_locates_each_onset_and_breaks_one_bond_at_a_time(make_chains
     net = make_chains([2.0, 6.0], 4, lam)
     opts = ProtocolOptions()
     steps, breaks, end = collect(net, opts)
-    assert [b.bond for b in breaks] == [1, 6]
+    assert [b.bond for b in breaks] == [bond_id(net, 1), bond_id(net, 6)]
     for b, lam_b in zip(breaks, (lam[1], lam[6])):
         assert lam_b <= b.strain <= lam_b + opts.min_strain_step + 1e-12
         assert b.ratio > 1.0
@@ -88,7 +90,7 @@ def test_fixed_step_protocol_breaks_both_in_one_avalanche(make_chains):
     lam[1], lam[6] = 0.030035, 0.030275
     net = make_chains([2.0, 6.0], 4, lam)
     steps, breaks, end = collect(net, ProtocolOptions(refine=False))
-    assert [b.bond for b in breaks] == [1, 6]
+    assert [b.bond for b in breaks] == [bond_id(net, 1), bond_id(net, 6)]
     assert breaks[0].strain == breaks[1].strain == pytest.approx(0.031)
     # largest ratio first: bond 1 has the smaller threshold
     assert breaks[0].ratio > breaks[1].ratio
@@ -112,7 +114,7 @@ def test_failure_ends_the_run_at_the_break_that_splits_it(make_chains):
     lam[2] = 0.05
     net = make_chains([1.0], 4, lam)
     steps, breaks, end = collect(net, ProtocolOptions())
-    assert len(breaks) == 1 and breaks[0].bond == 2
+    assert len(breaks) == 1 and breaks[0].bond == bond_id(net, 2)
     assert end.status == "completed" and "broke in two" in end.reason
     # the last step record is the failure state, relaxed: the chain is slack
     assert steps[-1].strain == breaks[0].strain

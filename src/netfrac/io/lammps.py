@@ -6,7 +6,9 @@ so LAMMPS ``read_data`` takes the file as it is (``atom_style bond``,
 ``bond_style harmonic``; 2D boxes get a thin z range around 0).
 
 Import reads such a file back: positions from the Atoms section, bonds from
-the Bonds section in file order, the box from the header (orthogonal, or
+the Bonds section put in canonical order (i < j, sorted; a file this module
+wrote is already in it, so its bonds keep their order and ids; otherwise
+``metadata["file_bond_index"]`` maps each bond to its line in the file), the box from the header (orthogonal, or
 triclinic with xy/xz/yz), periodic images of bonds by the minimum-image
 convention, and rest lengths equal to the bond lengths as read (so the
 network is at rest).  A file is two-dimensional when all z coordinates are
@@ -22,7 +24,7 @@ import numpy as np
 from .._files import atomic_path
 from ..errors import ParameterError
 from ..network import Network
-from ..network.network import bond_vectors_at_rest
+from ..network.network import bond_vectors_at_rest, canonical_bond_order
 
 _ATOM_COLUMNS = {  # atom style -> (index of x, number of leading columns)
     "bond": 3,
@@ -83,7 +85,7 @@ def _bad(path, msg):
 def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
     """Read a network from a LAMMPS data file.
 
-    ``threshold`` gives the rupture thresholds (one per bond, in file order);
+    ``threshold`` gives the rupture thresholds (one per bond, in canonical order);
     if ``None`` they are left at zero and must be set by the caller.
     Raises :class:`~netfrac.errors.ParameterError` naming ``network`` for a
     missing or malformed file.
@@ -179,7 +181,10 @@ def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
     shifts = -np.round(frac).astype(np.int64)
     if np.any(np.abs(shifts) > 1):
         raise _bad(path, "bond longer than the box")
-    shifts = np.ascontiguousarray(shifts.astype(np.int8))
+    try:
+        order, bonds, shifts = canonical_bond_order(bonds, shifts)
+    except ValueError as exc:
+        raise _bad(path, str(exc)) from None
     rest = np.linalg.norm(bond_vectors_at_rest(box, positions, bonds, shifts), axis=1)
     if np.any(rest <= 0):
         raise _bad(path, "a bond has zero length")
@@ -195,4 +200,5 @@ def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
         size=0,
         z_max=0,
         n_lattice_bonds=len(bonds),
+        metadata={"file_bond_index": order},
     )

@@ -1,6 +1,6 @@
 """The physical network: box, nodes, bonds, rest lengths and thresholds."""
 
-from .network import Network, bond_vectors_at_rest
+from .network import Network, bond_vectors_at_rest, canonical_bond_order
 from .spec import NetworkSpec, ThresholdSpec, build_network
 
-__all__ = ["Network", "NetworkSpec", "ThresholdSpec", "build_network", "bond_vectors_at_rest"]
+__all__ = ["Network", "NetworkSpec", "ThresholdSpec", "build_network", "bond_vectors_at_rest", "canonical_bond_order"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -23,7 +24,10 @@ class Network:
     ``threshold``             (M,) float64     rupture threshold lambda_i
     ========================  ===============  ===============================
 
-    Only the bonds kept by the dilution are stored (removed bonds cost no
+    Bonds are in canonical order: i < j for every bond, sorted by i (then j),
+    see :func:`canonical_bond_order`.  The minimizer's fused force kernel
+    relies on it, and it keeps a pass over the bonds walking node memory in
+    order.  Only the bonds kept by the dilution are stored (removed bonds cost no
     memory traffic).  ``lattice`` and ``n_lattice_bonds`` (N_max) describe
     where the network came from; ``N_in`` is the number of bonds at rest.
     """
@@ -56,6 +60,15 @@ class Network:
                     f"network array of shape {arr.shape} / {arr.dtype} does not match {shape} / {np.dtype(dtype)}"
                 )
 
+        i, j = self.bonds[:, 0], self.bonds[:, 1]
+        if self.N_in and (np.any(i >= j) or np.any(np.diff(i) < 0) or i[0] < 0 or j.max() >= self.n_nodes):
+            raise ValueError("bonds must be in canonical order (i < j, sorted by i); see canonical_bond_order")
+
+    @cached_property
+    def bond_start(self) -> np.ndarray:
+        """CSR offsets: the bonds whose first node is i are bond_start[i]:bond_start[i+1]."""
+        return np.searchsorted(self.bonds[:, 0], np.arange(self.n_nodes + 1)).astype(np.int64)
+
     @property
     def dim(self) -> int:
         return self.box.shape[0]
@@ -81,3 +94,26 @@ class Network:
 def bond_vectors_at_rest(box: np.ndarray, positions: np.ndarray, bonds: np.ndarray, shifts: np.ndarray) -> np.ndarray:
     """Bond vectors r_ij = x_j + H s_ij - x_i (NumPy; for construction and tests)."""
     return positions[bonds[:, 1]] + shifts.astype(np.float64) @ box.T - positions[bonds[:, 0]]
+
+
+def canonical_bond_order(bonds: np.ndarray, shifts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Orient every bond from the lower to the higher node id (negating its
+    image shift when flipped) and sort by (i, j), stably.
+
+    Returns ``(order, bonds, shifts)``: ``order[k]`` is the input index of
+    output bond k, so per-bond data given in input order is ``data[order]``.
+    Raises ValueError for a bond joining a node to itself.
+    """
+    bonds = np.array(bonds, dtype=np.int64)
+    shifts = np.array(shifts, dtype=np.int64)
+    if np.any(bonds[:, 0] == bonds[:, 1]):
+        raise ValueError("a bond joins a node to its own periodic image")
+    flip = bonds[:, 0] > bonds[:, 1]
+    bonds[flip] = bonds[flip][:, ::-1]
+    shifts[flip] = -shifts[flip]
+    order = np.lexsort((bonds[:, 1], bonds[:, 0]))
+    return (
+        order,
+        np.ascontiguousarray(bonds[order].astype(np.int32)),
+        np.ascontiguousarray(shifts[order].astype(np.int8)),
+    )
