@@ -61,19 +61,24 @@ def test_undiluted_first_break_and_peak_at_the_analytic_strain(make_network):
     assert res.status == "completed" and obs["eps_f"] >= first
 
 
-def test_refinement_locates_each_onset_and_breaks_one_bond_at_a_time(make_chains):
+@pytest.mark.parametrize("onset", ["bracket", "decade"])
+def test_refinement_locates_each_onset_and_breaks_one_bond_at_a_time(make_chains, onset):
     # chain A's weak bond 1 breaks first, then chain B's weak bond 6
     lam = np.full(8, 0.5)
     lam[1], lam[6] = 0.030035, 0.030275
     net = make_chains([2.0, 6.0], 4, lam)
-    opts = ProtocolOptions()
+    opts = ProtocolOptions(onset=onset)
     steps, breaks, end = collect(net, opts)
     assert [b.bond for b in breaks] == [bond_id(net, 1), bond_id(net, 6)]
     for b, lam_b in zip(breaks, (lam[1], lam[6])):
         assert lam_b <= b.strain <= lam_b + opts.min_strain_step + 1e-12
         assert b.ratio > 1.0
-    assert sum(s.n_rejected for s in steps) >= 4  # two decades refined per onset
     assert end.status == "completed"
+    if onset == "bracket":
+        # interpolation of the top ratio: a handful of tries per onset
+        assert len(steps) - 1 <= 35 + 2 * 5
+        return
+    assert sum(s.n_rejected for s in steps) >= 4  # two decades refined per onset
     # a refined step stays refined until the next break: between breaks the
     # accepted step sizes never grow again
     strains = np.array([s.strain for s in steps])

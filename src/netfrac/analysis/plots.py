@@ -22,8 +22,13 @@ def _figure(**kw):
 def _label(result: RunResult) -> str:
     net = result.parameters.get("network", {})
     thr = net.get("threshold", {})
-    lam = thr.get("value", f"[{thr.get('minimum')}, {thr.get('maximum')}]")
-    return f"{result.network.lattice}, L = {result.network.size}, p = {net.get('occupation')}, λ = {lam}, seed {result.seed}"
+    kind = thr.get("kind")
+    lam = (thr.get("value") if kind == "constant" else
+           f"Weibull({thr.get('shape')}, {thr.get('scale')})" if kind == "weibull" else
+           f"[{thr.get('minimum')}, {thr.get('maximum')}]")
+    loading = result.parameters.get("protocol", {}).get("loading", "uniaxial")
+    return (f"{result.network.lattice}, L = {result.network.size}, p = {net.get('occupation')}, λ = {lam}, "
+            f"{result.network.boundary}, {loading}, seed {result.seed}")
 
 
 def plot_stress_strain(result: RunResult, path=None):
@@ -39,8 +44,9 @@ def plot_stress_strain(result: RunResult, path=None):
     ef = obs.get("eps_f", np.nan)
     if ef is not None and np.isfinite(ef):
         ax.axvline(ef, color="0.5", ls=":", lw=1, label=f"failure ε_f = {ef:.4g}")
-    ax.set_xlabel("strain ε")
-    ax.set_ylabel("stress σ (reduced units)")
+    shear = result.parameters.get("protocol", {}).get("loading") == "shear"
+    ax.set_xlabel("shear strain γ" if shear else "strain ε")
+    ax.set_ylabel("shear stress σ_xy (reduced units)" if shear else "stress σ (reduced units)")
     ax.set_title(_label(result), fontsize=9)
     ax.legend(fontsize=8, frameon=False)
     if path is not None:

@@ -40,6 +40,10 @@ def main():
 @click.option("--dilution", type=click.Choice(["bernoulli", "exact"]), default="bernoulli", show_default=True)
 @click.option("--threshold", type=float, default=None, help="Rupture threshold lambda for all bonds [default: 0.03].")
 @click.option("--threshold-range", type=float, nargs=2, default=None, metavar="MIN MAX", help="Thresholds uniform on [MIN, MAX].")
+@click.option("--threshold-weibull", type=float, nargs=2, default=None, metavar="SHAPE SCALE", help="Weibull thresholds.")
+@click.option("--boundary", default="periodic", show_default=True,
+              help="periodic, free-x, constant-area or affine-walls.")
+@click.option("--loading", default="uniaxial", show_default=True, help="uniaxial (along y) or shear.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--f-rms", type=float, default=1e-5, show_default=True, help="Force tolerance F_RMS (RMS and max node force).")
 @click.option("--strain-step", type=float, default=1e-3, show_default=True, help="Base strain step.")
@@ -64,7 +68,8 @@ def run(**kw):
         _fail(exc)
 
 
-def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, seed, f_rms, strain_step,
+def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
+         seed, f_rms, strain_step,
          min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
          network_file, output, no_plot, quiet):
     from ..errors import ParameterError
@@ -75,10 +80,14 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, see
     from ..protocol import ProtocolOptions
     from ..simulation import simulate
 
-    if threshold is not None and threshold_range is not None:
-        raise ParameterError("threshold", "give --threshold or --threshold-range, not both")
-    thr = ThresholdSpec.uniform(*threshold_range) if threshold_range else ThresholdSpec.constant(
-        0.03 if threshold is None else threshold)
+    if sum(x is not None for x in (threshold, threshold_range, threshold_weibull)) > 1:
+        raise ParameterError("threshold", "give one of --threshold, --threshold-range, --threshold-weibull")
+    if threshold_range:
+        thr = ThresholdSpec.uniform(*threshold_range)
+    elif threshold_weibull:
+        thr = ThresholdSpec.weibull(*threshold_weibull)
+    else:
+        thr = ThresholdSpec.constant(0.03 if threshold is None else threshold)
     out = Path(output)
     if not out.parent.exists():
         raise ParameterError("output", f"folder {out.parent} does not exist")
@@ -89,7 +98,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, see
         fire_kw["max_iter"] = max_iter
     options = ProtocolOptions(
         strain_step=strain_step, min_strain_step=min_strain_step, refine=not fixed_step,
-        max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks,
+        max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks, loading=loading,
         fire=FireOptions(**fire_kw),
     )
     network, source = None, None
@@ -102,9 +111,11 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, see
                   "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest()}
         spec = NetworkSpec(lattice=lattice, size=size if size % 2 == 0 and size >= 4 else 4,
                            occupation=occupation, dilution=dilution, threshold=thr, seed=seed)
+        if boundary != "periodic":
+            raise ParameterError("boundary", "an imported network is used as it is (periodic)")
     else:
         spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
-                           threshold=thr, seed=seed)
+                           threshold=thr, boundary=boundary, seed=seed)
         from ..network import build_network
 
         network = build_network(spec)  # validates L before the run starts

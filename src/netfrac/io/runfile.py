@@ -6,7 +6,7 @@ Layout (format version 1; units are the paper's reduced units, mu = l0 = 1)::
                                 status, reason, seed, parameters (JSON), complete
     /network/            box (d,d), positions (N,d), bonds (M,2) int32,
                          shifts (M,d) int8, rest_length (M,), threshold (M,)
-                         attrs: lattice, size, z_max, n_lattice_bonds (N_max), N_in
+                         attrs: lattice, size, z_max, n_lattice_bonds (N_max), N_in, boundary
     /records/steps/      one dataset per StepRecord field
     /records/breaks/     one dataset per BreakRecord field
     /final/              positions, box, intact (bool); attrs: strain
@@ -68,6 +68,7 @@ def write_run(path, result: RunResult) -> Path:
             g.attrs["z_max"] = int(net.z_max)
             g.attrs["n_lattice_bonds"] = int(net.n_lattice_bonds)
             g.attrs["N_in"] = int(net.N_in)
+            g.attrs["boundary"] = net.boundary
             for kind, cols in (("steps", result.steps), ("breaks", result.breaks)):
                 gg = f.create_group(f"records/{kind}")
                 for name, col in cols.items():
@@ -121,6 +122,7 @@ def read_run(path) -> RunResult:
                 size=int(g.attrs["size"]),
                 z_max=int(g.attrs["z_max"]),
                 n_lattice_bonds=int(g.attrs["n_lattice_bonds"]),
+                boundary=str(g.attrs.get("boundary", "periodic")),
             )
             steps = {k: v[()] for k, v in f["records/steps"].items()}
             breaks = {k: v[()] for k, v in f["records/breaks"].items()}

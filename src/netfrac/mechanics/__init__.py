@@ -1,6 +1,7 @@
 """Energy, forces and stress of a spring network (SPEC §2)."""
 
 from .springs import (
+    bond_ratio,
     bond_strains,
     energy,
     energy_forces,
@@ -9,4 +10,4 @@ from .springs import (
     stress_tensor,
 )
 
-__all__ = ["bond_strains", "energy", "energy_forces", "max_ratio", "stress", "stress_tensor"]
+__all__ = ["bond_ratio", "bond_strains", "energy", "energy_forces", "max_ratio", "stress", "stress_tensor"]

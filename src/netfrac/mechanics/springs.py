@@ -70,3 +70,11 @@ def max_ratio(positions, box, network, intact) -> tuple[int, float, int]:
         positions, box, network.bonds, network.shifts, network.rest_length, network.threshold, intact
     )
     return int(b), float(r), int(n)
+
+
+def bond_ratio(positions, box, network, bond: int) -> float:
+    """Strain/threshold ratio r = (l - l0) / (l0 lambda) of one bond."""
+    i, j = network.bonds[bond]
+    r = positions[j] + box @ network.shifts[bond].astype(np.float64) - positions[i]
+    l0 = network.rest_length[bond]
+    return float((np.sqrt(r @ r) - l0) / l0 / network.threshold[bond])

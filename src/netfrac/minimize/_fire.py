@@ -25,7 +25,7 @@ FIRE_2 = 2
 @kernel
 def fire_relax(
     positions, box, bonds, shifts, rest_length, inv_rest, intact,
-    velocities, forces,
+    frozen, velocities, forces,
     f_tol, use_max, variant, dt0, dt_max, dt_min, n_min, f_inc, f_dec, alpha_start, f_alpha, max_iter,
 ):
     """FIRE with unit masses and semi-implicit Euler steps.
@@ -38,6 +38,7 @@ def fire_relax(
 
     Converged when the RMS force per node sqrt(sum |F_i|^2 / N) is below
     ``f_tol`` and, if ``use_max``, also the largest node force max |F_i|.
+    The flat coordinates listed in ``frozen`` feel no force and never move.
     ``positions`` are updated in place; ``velocities`` and ``forces`` are
     work arrays.  Returns (status, iterations, energy, rms_force, max_force).
     """
@@ -54,6 +55,8 @@ def fire_relax(
     n_pos = 0
     tol2 = f_tol * f_tol
     add_forces(positions, box, bonds, shifts, inv_rest, intact, forces)
+    for k in range(frozen.shape[0]):
+        f[frozen[k]] = 0.0
     it = 0
     status = MAX_ITERATIONS
     f2 = 0.0
@@ -124,6 +127,8 @@ def fire_relax(
             x[q] = xq + dt * vq
             f[q] = 0.0
         add_forces(positions, box, bonds, shifts, inv_rest, intact, forces)
+        for k in range(frozen.shape[0]):
+            f[frozen[k]] = 0.0
         it += 1
     e = energy(positions, box, bonds, shifts, rest_length, intact)
     return status, it, e, np.sqrt(f2 / max(n, 1)), np.sqrt(fmax2)

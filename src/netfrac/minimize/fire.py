@@ -85,11 +85,13 @@ class RelaxResult:
 
 class Workspace:
     """Work arrays of one network, reused across relaxations (no allocation
-    per relaxation): velocities, forces, and the inverse rest lengths 1/l0
-    the force kernel multiplies by."""
+    per relaxation): velocities, forces, the inverse rest lengths 1/l0 the
+    force kernel multiplies by, and the coordinates held fixed (walls)."""
 
-    def __init__(self, network):
+    def __init__(self, network, frozen_dofs=None):
         self.network = network
+        #: flat coordinate indices (node * d + axis) the minimizer keeps fixed
+        self.frozen_dofs = np.zeros(0, np.int64) if frozen_dofs is None else np.ascontiguousarray(frozen_dofs, np.int64)
         self.velocities = np.zeros((network.n_nodes, network.dim))
         self.forces = np.zeros((network.n_nodes, network.dim))
         self.inv_rest = 1.0 / network.rest_length
@@ -105,7 +107,7 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
     o = options
     status, it, e, rms, fmax = _fire.fire_relax(
         positions, box, network.bonds, network.shifts, network.rest_length, workspace.inv_rest, intact,
-        workspace.velocities, workspace.forces,
+        workspace.frozen_dofs, workspace.velocities, workspace.forces,
         float(o.f_rms), bool(o.max_force_criterion), int(o.variant), float(o.dt0), float(o.dt_max),
         float(o.dt_min), int(o.n_min), float(o.f_inc),
         float(o.f_dec), float(o.alpha_start), float(o.f_alpha), int(o.max_iter),

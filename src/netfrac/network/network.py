@@ -8,6 +8,14 @@ from functools import cached_property
 import numpy as np
 
 
+#: Boundary conditions (SPEC §3).  "periodic": periodic in every direction;
+#: "free-x": no bond crosses the x boundary; "constant-area": periodic, with
+#: the transverse box shrinking to keep the area (volume) constant;
+#: "affine-walls": no bond crosses y, the bottom and top rows of nodes are
+#: walls that move affinely in y and are free in x (Zhang et al. 2017).
+BOUNDARIES = ("periodic", "free-x", "constant-area", "affine-walls")
+
+
 @dataclass(frozen=True)
 class Network:
     """A spring network in a periodic box (SPEC §1).
@@ -42,6 +50,7 @@ class Network:
     size: int = 0
     z_max: int = 0
     n_lattice_bonds: int = 0
+    boundary: str = "periodic"
     metadata: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -68,6 +77,14 @@ class Network:
     def bond_start(self) -> np.ndarray:
         """CSR offsets: the bonds whose first node is i are bond_start[i]:bond_start[i+1]."""
         return np.searchsorted(self.bonds[:, 0], np.arange(self.n_nodes + 1)).astype(np.int64)
+
+    @cached_property
+    def walls(self) -> tuple[np.ndarray, np.ndarray]:
+        """(bottom, top) node ids: the rows of smallest and largest y at rest
+        (the walls of the ``affine-walls`` boundary)."""
+        y = self.positions[:, 1]
+        tol = 1e-6
+        return np.flatnonzero(y < y.min() + tol), np.flatnonzero(y > y.max() - tol)
 
     @property
     def dim(self) -> int:

@@ -15,10 +15,10 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..lattice import build_lattice, get_unit_cell
-from .network import Network, bond_vectors_at_rest
+from .network import BOUNDARIES, Network, bond_vectors_at_rest
 
 DILUTIONS = ("bernoulli", "exact")
-THRESHOLD_KINDS = ("constant", "uniform")
+THRESHOLD_KINDS = ("constant", "uniform", "weibull")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -27,6 +27,8 @@ class ThresholdSpec:
 
     ``kind="constant"``: every bond has ``value``.
     ``kind="uniform"``: lambda_i uniform on [``minimum``, ``maximum``].
+    ``kind="weibull"``: lambda_i = ``scale`` * W with W Weibull-distributed of
+    shape ``shape`` (P(lambda > x) = exp(-(x / scale)^shape)).
     A bond breaks when its strain (l - l0)/l0 exceeds lambda_i.
     """
 
@@ -34,6 +36,8 @@ class ThresholdSpec:
     value: float = 0.03
     minimum: float = 0.0
     maximum: float = 0.0
+    shape: float = 0.0
+    scale: float = 0.0
 
     def __post_init__(self):
         if self.kind not in THRESHOLD_KINDS:
@@ -41,6 +45,10 @@ class ThresholdSpec:
         if self.kind == "constant":
             if not (math.isfinite(self.value) and self.value > 0):
                 raise ParameterError("threshold", f"lambda must be positive (got {self.value})")
+        elif self.kind == "weibull":
+            for name, v in (("shape", self.shape), ("scale", self.scale)):
+                if not (math.isfinite(v) and v > 0):
+                    raise ParameterError("threshold-weibull", f"{name} must be positive (got {v})")
         else:
             if not (math.isfinite(self.minimum) and self.minimum > 0):
                 raise ParameterError("threshold-range", f"lambda_min must be positive (got {self.minimum})")
@@ -58,19 +66,31 @@ class ThresholdSpec:
     def uniform(cls, minimum: float, maximum: float) -> "ThresholdSpec":
         return cls(kind="uniform", minimum=float(minimum), maximum=float(maximum))
 
+    @classmethod
+    def weibull(cls, shape: float, scale: float) -> "ThresholdSpec":
+        return cls(kind="weibull", shape=float(shape), scale=float(scale))
+
     @property
     def mean(self) -> float:
-        """The mean threshold <lambda> (used to normalise the hidden length)."""
-        return self.value if self.kind == "constant" else 0.5 * (self.minimum + self.maximum)
+        """The mean threshold <lambda> of the distribution."""
+        if self.kind == "constant":
+            return self.value
+        if self.kind == "weibull":
+            return self.scale * math.gamma(1.0 + 1.0 / self.shape)
+        return 0.5 * (self.minimum + self.maximum)
 
     def draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
         if self.kind == "constant":
             return np.full(n, self.value, dtype=np.float64)
+        if self.kind == "weibull":
+            return (self.scale * rng.weibull(self.shape, size=n)).astype(np.float64)
         return rng.uniform(self.minimum, self.maximum, size=n).astype(np.float64)
 
     def to_dict(self) -> dict:
         if self.kind == "constant":
             return {"kind": "constant", "value": self.value}
+        if self.kind == "weibull":
+            return {"kind": "weibull", "shape": self.shape, "scale": self.scale}
         return {"kind": "uniform", "minimum": self.minimum, "maximum": self.maximum}
 
     @classmethod
@@ -92,6 +112,7 @@ class NetworkSpec:
     occupation: float = 0.65
     dilution: str = "bernoulli"
     threshold: ThresholdSpec = field(default_factory=ThresholdSpec)
+    boundary: str = "periodic"
     seed: int = 0
 
     def __post_init__(self):
@@ -99,6 +120,8 @@ class NetworkSpec:
         p = self.occupation
         if not (isinstance(p, (int, float)) and math.isfinite(p) and 0.0 < p <= 1.0):
             raise ParameterError("occupation", f"p must be in (0, 1] (got {p})")
+        if self.boundary not in BOUNDARIES:
+            raise ParameterError("boundary", f"unknown boundary {self.boundary!r}; known: {', '.join(BOUNDARIES)}")
         if self.dilution not in DILUTIONS:
             raise ParameterError("dilution", f"unknown dilution {self.dilution!r}; known: {DILUTIONS}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
@@ -138,12 +161,16 @@ def build_network(spec: NetworkSpec) -> Network:
     lat = build_lattice(spec.lattice, spec.size)
     rng_dil, rng_thr = _streams(spec.seed)
     m = lat.n_bonds
+    cut_axis = {"free-x": 0, "affine-walls": 1}.get(spec.boundary)
+    possible = np.ones(m, dtype=bool) if cut_axis is None else lat.shifts[:, cut_axis] == 0
+    n_possible = int(possible.sum())
     if spec.dilution == "bernoulli":
-        keep = rng_dil.random(m) < spec.occupation
+        # one draw per lattice bond, whatever the boundary
+        keep = (rng_dil.random(m) < spec.occupation) & possible
     else:
-        n_keep = int(round(spec.occupation * m))
+        n_keep = int(round(spec.occupation * n_possible))
         keep = np.zeros(m, dtype=bool)
-        keep[rng_dil.permutation(m)[:n_keep]] = True
+        keep[rng_dil.permutation(np.flatnonzero(possible))[:n_keep]] = True
     kept = np.flatnonzero(keep)
     bonds = np.ascontiguousarray(lat.bonds[kept])
     shifts = np.ascontiguousarray(lat.shifts[kept])
@@ -159,6 +186,7 @@ def build_network(spec: NetworkSpec) -> Network:
         lattice=lat.name,
         size=lat.size,
         z_max=lat.z_max,
-        n_lattice_bonds=m,
+        n_lattice_bonds=n_possible,
+        boundary=spec.boundary,
         metadata={"lattice_bond_id": kept.astype(np.int64)},
     )

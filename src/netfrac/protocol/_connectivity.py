@@ -65,3 +65,32 @@ def wraps(n_nodes, bonds, shifts, intact, axis):
         elif oi[axis] + shifts[b, axis] - oj[axis] != 0:
             return True
     return False
+
+
+@kernel
+def connected(n_nodes, bonds, intact, group_a, group_b):
+    """True if a path of intact bonds joins some node of ``group_a`` to some
+    node of ``group_b`` (union-find; images are irrelevant here)."""
+    parent = np.arange(n_nodes + 2)
+    a_root = n_nodes
+    b_root = n_nodes + 1
+    for k in range(group_a.shape[0]):
+        parent[_find_plain(parent, group_a[k])] = _find_plain(parent, a_root)
+    for k in range(group_b.shape[0]):
+        parent[_find_plain(parent, group_b[k])] = _find_plain(parent, b_root)
+    for b in range(bonds.shape[0]):
+        if intact[b]:
+            ri = _find_plain(parent, bonds[b, 0])
+            rj = _find_plain(parent, bonds[b, 1])
+            if ri != rj:
+                parent[rj] = ri
+    return _find_plain(parent, a_root) == _find_plain(parent, b_root)
+
+
+@kernel(inline="always")
+def _find_plain(parent, x):
+    """Root of x with path halving."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x

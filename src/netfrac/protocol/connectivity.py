@@ -1,10 +1,10 @@
-"""Failure criterion: does a cluster of intact bonds still span the load axis?"""
+"""Failure criteria: does the network still hold together across the load?"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._connectivity import wraps
+from ._connectivity import connected, wraps
 
 
 def spans(network, intact: np.ndarray, axis: int = 1) -> bool:
@@ -16,3 +16,10 @@ def spans(network, intact: np.ndarray, axis: int = 1) -> bool:
     protocol checks it after every break, never gated on the stress.
     """
     return bool(wraps(network.n_nodes, network.bonds, network.shifts, intact, axis))
+
+
+def connects(network, intact: np.ndarray, group_a: np.ndarray, group_b: np.ndarray) -> bool:
+    """True while a path of intact bonds joins node set ``group_a`` to
+    ``group_b`` (the two walls of the ``affine-walls`` boundary)."""
+    return bool(connected(network.n_nodes, network.bonds, intact,
+                          np.asarray(group_a, dtype=np.int64), np.asarray(group_b, dtype=np.int64)))

@@ -1,8 +1,10 @@
-"""Loading: how the box and the nodes follow an imposed strain (SPEC §3).
+"""Loading and boundaries: how the box and the nodes follow an imposed strain
+(SPEC §3), which stress component is measured, and what "failed" means.
 
 A strain change rescales the box and maps every node affinely,
-x -> H(eps_new) H(eps_old)^-1 x; the relaxation then removes the
-non-affine part.  Strain is engineering strain eps = (L_y - L_y0) / L_y0.
+x -> H(eps_new) H(eps_old)^-1 x; the relaxation then removes the non-affine
+part.  Uniaxial strain is engineering strain eps = (L_y - L_y0) / L_y0 along
+y; shear strain is gamma = (box tilt xy) / L_y0.
 """
 
 from __future__ import annotations
@@ -10,36 +12,100 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from ..network import BOUNDARIES
+from .connectivity import connects, spans
 
-LOADINGS = ("uniaxial",)
+LOADINGS = ("uniaxial", "shear")
+#: Load axis (y) for uniaxial loading, and the gradient axis of simple shear.
+LOAD_AXIS = 1
 
 
 class Loading:
-    """Uniaxial extension along y of a periodic box with L_x fixed (the paper's
-    default): H(eps) = H_0 diag(1, 1 + eps[, 1])."""
+    """Uniaxial extension along y with the other box lengths fixed (the
+    paper's default).  H(eps) = H_0 diag(1, 1 + eps[, 1]).
+
+    Attributes
+    ----------
+    stress_component : (a, b) of the paper's stress tensor reported as sigma.
+    frozen_dofs : flat indices (node * d + axis) of coordinates the
+        minimizer must not move (wall rows under ``affine-walls``).
+    """
 
     name = "uniaxial"
-    #: Axis along which the stress is measured and spanning is checked.
-    axis = 1
+    stress_component = (LOAD_AXIS, LOAD_AXIS)
 
-    def __init__(self, box0: np.ndarray):
-        self.box0 = np.array(box0, dtype=np.float64)
+    def __init__(self, network):
+        self.network = network
+        self.box0 = np.array(network.box, dtype=np.float64)
+        self.dim = self.box0.shape[0]
+        if network.boundary == "affine-walls":
+            bottom, top = network.walls
+            walls = np.concatenate([bottom, top])
+            self.frozen_dofs = np.ascontiguousarray(walls * self.dim + LOAD_AXIS, dtype=np.int64)
+        else:
+            self.frozen_dofs = np.zeros(0, dtype=np.int64)
 
     def box(self, strain: float) -> np.ndarray:
-        scale = np.ones(self.box0.shape[0])
-        scale[self.axis] = 1.0 + strain
+        scale = np.ones(self.dim)
+        scale[LOAD_AXIS] = 1.0 + strain
         return np.ascontiguousarray(self.box0 * scale[None, :])
 
-    def apply(self, positions: np.ndarray, box: np.ndarray, strain: float) -> np.ndarray:
-        """Move to ``strain``: rescale ``box`` in place and map ``positions`` affinely."""
+    def apply(self, positions: np.ndarray, box: np.ndarray, strain: float) -> None:
+        """Move to ``strain``: set ``box`` in place and map ``positions`` affinely."""
         new = self.box(strain)
         m = new @ np.linalg.inv(box)
         positions[...] = positions @ m.T
         box[...] = new
-        return box
+
+    def spans(self, intact: np.ndarray) -> bool:
+        """The failure criterion (SPEC §5.5): True while the network still
+        holds together across the loading direction.  Periodic y: some
+        cluster of intact bonds wraps y.  ``affine-walls``: some cluster
+        connects the bottom wall to the top wall."""
+        if self.network.boundary == "affine-walls":
+            bottom, top = self.network.walls
+            return connects(self.network, intact, bottom, top)
+        return spans(self.network, intact, LOAD_AXIS)
 
 
-def make_loading(name: str, box0: np.ndarray) -> Loading:
-    if name != "uniaxial":
-        raise ParameterError("loading", f"unknown loading {name!r}; known: {LOADINGS}")
-    return Loading(box0)
+class ConstantAreaUniaxial(Loading):
+    """Uniaxial extension along y at constant area (2D) or volume (3D):
+    L_y = L_y0 (1 + eps), each transverse length L0 (1 + eps)^(-1/(d-1))."""
+
+    name = "uniaxial"
+
+    def box(self, strain: float) -> np.ndarray:
+        scale = np.full(self.dim, (1.0 + strain) ** (-1.0 / (self.dim - 1)))
+        scale[LOAD_AXIS] = 1.0 + strain
+        return np.ascontiguousarray(self.box0 * scale[None, :])
+
+
+class SimpleShear(Loading):
+    """Simple shear of the periodic box: x -> x + gamma y, i.e. the box tilt
+    H_xy = gamma L_y0 (box lengths fixed).  sigma is the xy component; the
+    network has failed when no cluster wraps y (nothing carries the shear
+    force across the gradient direction)."""
+
+    name = "shear"
+    stress_component = (0, LOAD_AXIS)
+
+    def box(self, strain: float) -> np.ndarray:
+        h = self.box0.copy()
+        h[0, LOAD_AXIS] = self.box0[0, LOAD_AXIS] + strain * self.box0[LOAD_AXIS, LOAD_AXIS]
+        return np.ascontiguousarray(h)
+
+
+def make_loading(name: str, network) -> Loading:
+    """The loading for mode ``name`` on ``network`` (its boundary decides the variant)."""
+    if name not in LOADINGS:
+        raise ParameterError("loading", f"unknown loading {name!r}; known: {', '.join(LOADINGS)}")
+    boundary = network.boundary
+    if boundary not in BOUNDARIES:
+        raise ParameterError("boundary", f"unknown boundary {boundary!r}; known: {', '.join(BOUNDARIES)}")
+    if name == "shear":
+        if boundary != "periodic":
+            raise ParameterError("loading", f"shear needs the periodic boundary (got {boundary!r})")
+        return SimpleShear(network)
+    if boundary == "constant-area":
+        return ConstantAreaUniaxial(network)
+    return Loading(network)

@@ -17,16 +17,13 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import ParameterError
-from ..mechanics import max_ratio, stress
+from ..mechanics import bond_ratio, max_ratio, stress_tensor
 from ..minimize import FireOptions, relax
 from ..minimize.fire import RelaxResult, Workspace
-from .connectivity import spans
-from .loading import make_loading
+from .loading import LOADINGS, make_loading
 from .records import BreakRecord, EndRecord, StepRecord
 
-# Relative slack when comparing strain steps: d_eps is divided by 10 in
-# floating point, so 1e-3 / 10 / 10 must still count as equal to 1e-5.
-_STEP_SLACK = 1e-9
+from .onset import ONSETS, STEP_SLACK as _STEP_SLACK, make_onset
 
 PREDICTORS = ("secant", "affine")
 
@@ -39,6 +36,11 @@ class ProtocolOptions:
     min_strain_step:  smallest refined increment d_eps_min (paper: 1e-5).
     refine:           undo-and-refine rule on; ``False`` gives the paper's
                       fixed-step protocol (Fig. S4a).
+    onset:            how a refined step is chosen (:mod:`netfrac.protocol.onset`):
+                      "bracket" (interpolate the top ratio inside the bracket
+                      of accepted and rejected strains) or "decade" (divide
+                      by 10, SPEC §5 literally).  Both locate every onset to
+                      within d_eps_min.
     max_overshoot:    a strain step that puts exactly one bond over threshold
                       is still refined while its ratio exceeds
                       1 + max_overshoot.  The default 0 locates the onset of
@@ -55,13 +57,15 @@ class ProtocolOptions:
                       linearly to the new step; reset by every break.  Both
                       relax to the same F_RMS; the start only changes how many
                       iterations that takes.
-    loading:          loading mode (SPEC §3); "uniaxial" for now.
+    loading:          "uniaxial" (along y) or "shear" (simple shear, sigma_xy);
+                      the network's boundary picks the variant (SPEC §3).
     fire:             minimizer options, F_RMS included.
     """
 
     strain_step: float = 1e-3
     min_strain_step: float = 1e-5
     refine: bool = True
+    onset: str = "bracket"
     max_overshoot: float = 0.0
     max_strain: float = 10.0
     max_breaks: int | None = None
@@ -83,6 +87,10 @@ class ProtocolOptions:
             raise ParameterError("max-overshoot", f"must be >= 0 (got {self.max_overshoot})")
         if not (self.max_strain > 0):
             raise ParameterError("max-strain", f"must be positive (got {self.max_strain})")
+        if self.onset not in ONSETS:
+            raise ParameterError("onset", f"must be one of {ONSETS} (got {self.onset!r})")
+        if self.loading not in LOADINGS:
+            raise ParameterError("loading", f"unknown loading {self.loading!r}; known: {', '.join(LOADINGS)}")
         if self.predictor not in PREDICTORS:
             raise ParameterError("predictor", f"must be one of {PREDICTORS} (got {self.predictor!r})")
         if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
@@ -133,15 +141,16 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     """Strain ``network`` quasi-statically until it fails (SPEC §5).
 
     Repeat: (1) save the state, add d_eps, map affinely, relax; (2) compute
-    r_i = s_i / lambda_i; (3) if no r_i > 1, accept and record the step,
-    keeping the current d_eps; (4) if bonds are over threshold and the step
-    may be refined (two or more over, or the top one over by more than
-    ``max_overshoot``, and d_eps > d_eps_min), restore and retry with
-    d_eps / 10; otherwise accept the strain and break bonds one at a time,
+    r_i = s_i / lambda_i; (3) if no r_i > 1, accept and record the step;
+    (4) if bonds are over threshold and the step may be refined (two or
+    more over, or the top one over by more than ``max_overshoot``, and
+    d_eps > d_eps_min), restore and retry with a smaller step chosen by
+    ``options.onset`` (:mod:`netfrac.protocol.onset`: bracketing, or d_eps / 10
+    as SPEC §5 writes it); otherwise accept the strain and break bonds one at a time,
     largest r first (ties to the lowest bond index), relaxing at fixed strain
     after each, until none is over threshold; then d_eps returns to the base.
-    (5) After every break, the network has failed when no cluster of intact
-    bonds wraps the loading axis: the run ends there, after one last
+    (5) After every break, check failure (``Loading.spans``: no cluster of
+    intact bonds wraps the loading axis, or joins the walls): the run ends there, after one last
     relaxation so the final state and stress are relaxed too.
 
     Yields a StepRecord at eps = 0 first, then StepRecords and BreakRecords,
@@ -150,9 +159,9 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     opts = options
     fire = opts.fire
     st = state if state is not None else ProtocolState.at_rest(network)
-    loading = make_loading(opts.loading, network.box)
-    axis = loading.axis
-    ws = Workspace(network)
+    loading = make_loading(opts.loading, network)
+    a, b = loading.stress_component
+    ws = Workspace(network, frozen_dofs=loading.frozen_dofs)
 
     def do_relax() -> RelaxResult:
         res = relax(st.positions, st.box, network, st.intact, fire, ws)
@@ -161,20 +170,19 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         return res
 
     def sigma() -> float:
-        return stress(st.positions, st.box, network, st.intact, axis)
+        return float(stress_tensor(st.positions, st.box, network, st.intact)[a, b])
 
     res = do_relax()
     if not res.converged:
         yield _not_converged(res, "at rest")
         return
     yield StepRecord(st.strain, sigma(), sigma(), res.energy, st.n_broken, res.iterations, 0, 0)
-    if not spans(network, st.intact, axis):
+    if not loading.spans(st.intact):
         yield EndRecord("completed", "the network does not span the loading direction at rest")
         return
 
     base = opts.strain_step
-    d_eps = base
-    min_step = opts.min_strain_step * (1.0 + _STEP_SLACK)
+    onset = make_onset(opts.onset, base, opts.min_strain_step)
     n_rejected = 0
     rejected_iterations = 0
     use_secant = opts.predictor == "secant"
@@ -184,6 +192,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
             yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
             return
+        d_eps = onset.next_step(st.strain, lambda bond: bond_ratio(st.positions, st.box, network, bond))
         saved_positions = st.positions.copy()
         saved_box = st.box.copy()
         new_strain = st.strain + d_eps
@@ -207,10 +216,10 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             yield StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations, n_rejected, rejected_iterations)
             n_rejected = rejected_iterations = 0
             continue
-        if opts.refine and d_eps > min_step and (n_over > 1 or r_max > 1.0 + opts.max_overshoot):
+        if opts.refine and onset.may_refine(d_eps) and (n_over > 1 or r_max > 1.0 + opts.max_overshoot):
             st.positions[...] = saved_positions
             st.box[...] = saved_box
-            d_eps /= 10.0
+            onset.rejected(st.strain, new_strain, best, r_max)
             n_rejected += 1
             rejected_iterations += res.iterations
             continue
@@ -225,7 +234,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         while n_over > 0:
             st.intact[best] = False
             st.n_broken += 1
-            failed = not spans(network, st.intact, axis)
+            failed = not loading.spans(st.intact)
             res = do_relax()
             stress_after = sigma()
             yield BreakRecord(st.strain, best, r_max, stress_now, stress_after, res.iterations, st.n_broken)
@@ -245,7 +254,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             st.strain, stress_pre, stress_now, energy_now, st.n_broken, step_iterations, n_rejected, rejected_iterations
         )
         n_rejected = rejected_iterations = 0
-        d_eps = base
+        onset.avalanche()
         secant = None
         if end is not None:
             yield end
