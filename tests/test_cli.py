@@ -99,6 +99,9 @@ def test_plot_command(run_dir):
         (["--min-strain-step", "0.01", "--strain-step", "0.001"], "min-strain-step"),
         (["--f-rms", "0"], "f-rms"),
         (["--lattice", "nope"], "lattice"),
+        (["--boundary", "open"], "boundary"),
+        (["--loading", "twist"], "loading"),
+        (["--threshold-weibull", "0", "0.1"], "threshold-weibull"),
     ],
 )
 def test_bad_run_input_gives_one_line_and_no_file(tmp_path, args, name):
@@ -108,6 +111,22 @@ def test_bad_run_input_gives_one_line_and_no_file(tmp_path, args, name):
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and name in lines[0] and "Traceback" not in res.output
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "args, check",
+    [
+        (["--boundary", "affine-walls"], lambda d: d["parameters"]["network"]["boundary"] == "affine-walls"),
+        (["--loading", "shear"], lambda d: d["parameters"]["protocol"]["loading"] == "shear"),
+        (["--threshold-weibull", "3", "0.05"], lambda d: d["parameters"]["network"]["threshold"]["kind"] == "weibull"),
+    ],
+)
+def test_run_options_reach_the_run_file(tmp_path, args, check):
+    out = tmp_path / "o.h5"
+    res = CliRunner().invoke(main, ["run", *SMALL, *args, "--no-plot", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    d = json.loads(CliRunner().invoke(main, ["show", str(out), "--json"]).output)
+    assert check(d) and d["status"]["status"] == "completed"
 
 
 def test_bad_run_files(tmp_path):

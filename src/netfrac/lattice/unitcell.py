@@ -17,6 +17,7 @@ Adding a lattice is adding one factory to :data:`LATTICES`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -59,6 +60,18 @@ class UnitCell:
         """Maxwell isostatic occupation p_iso = 2 d / z_max."""
         return 2.0 * self.dim / self.z_max
 
+    def n_cells(self, L: int) -> int:
+        """Number of unit cells of the lattice of size L."""
+        return math.prod(self.cells_per_size(L))
+
+    def n_nodes(self, L: int) -> int:
+        """Number of nodes N of the lattice of size L (without building it)."""
+        return self.n_cells(L) * len(self.basis)
+
+    def n_bonds(self, L: int) -> int:
+        """Number of bonds N_max = N z_max / 2 of the undiluted lattice of size L."""
+        return self.n_cells(L) * len(self.bonds)
+
 
 @dataclass(frozen=True)
 class LatticeGraph:
@@ -90,18 +103,76 @@ class LatticeGraph:
         return self.bonds.shape[0]
 
 
-def _even_at_least(minimum: int) -> Callable[[int], str | None]:
+def _size_rule(minimum: int, multiple: int = 1) -> Callable[[int], str | None]:
+    """A size rule: L >= ``minimum`` and L a multiple of ``multiple``.
+
+    Each lattice's ``minimum`` is the smallest L whose box exceeds twice the
+    bond length along every axis: below that a bond can join a node to its
+    own image or two bonds can join the same pair of nodes through different
+    images, and the stored shift is no longer the unique minimum image.
+    """
+
     def rule(L: int) -> str | None:
         if L < minimum:
             return f"must be at least {minimum} (got {L})"
-        if L % 2:
-            return f"must be even for this lattice (got {L})"
+        if L % multiple:
+            kind = "even" if multiple == 2 else f"a multiple of {multiple}"
+            return f"must be {kind} for this lattice (got {L})"
         return None
 
     return rule
 
 
+def _nearest_neighbour_bonds(
+    cell: tuple[float, ...], basis: tuple[tuple[float, ...], ...], distance: float = 1.0
+) -> tuple[tuple[int, int, tuple[int, ...]], ...]:
+    """All bonds of length ``distance`` between basis nodes of neighbouring
+    cells, each listed once as ``(a, b, offset)``.
+
+    Used for the 3D cells, whose bond tables (up to 96 entries) are error-prone
+    to write by hand.  A bond and its reverse ``(b, a, -offset)`` are the same
+    bond: the one kept has a < b, or a == b and the first nonzero offset
+    component positive.  Offsets in {-1, 0, 1} suffice because every cell edge
+    is at least ``distance`` and the basis lies inside the cell.
+    """
+    c = np.asarray(cell, dtype=np.float64)
+    x = np.asarray(basis, dtype=np.float64)
+    d = c.size
+    found = []
+    for a in range(len(x)):
+        for b in range(a, len(x)):
+            for off in itertools.product((-1, 0, 1), repeat=d):
+                if a == b and off <= (0,) * d:
+                    continue  # the self-image (0) or the reverse of a kept bond
+                r = x[b] + np.asarray(off) * c - x[a]
+                if abs(np.linalg.norm(r) - distance) < 1e-9:
+                    found.append((a, b, tuple(off)))
+    return tuple(found)
+
+
+def _swap_xy(uc: UnitCell, name: str) -> UnitCell:
+    """``uc`` with the x and y axes exchanged (a 2D cell mirrored about the
+    diagonal; for the honeycomb this is the 90-degree rotation of the lattice).
+    The cell counts per axis are exchanged too, so the box is mirrored as a whole."""
+    counts = uc.cells_per_size
+    return UnitCell(
+        name=name,
+        cell=(uc.cell[1], uc.cell[0]),
+        basis=tuple((y, x) for x, y in uc.basis),
+        bonds=tuple((a, b, (off[1], off[0])) for a, b, off in uc.bonds),
+        z_max=uc.z_max,
+        cells_per_size=lambda L: tuple(reversed(counts(L))),
+        size_rule=uc.size_rule,
+    )
+
+
 def _triangular() -> UnitCell:
+    """Triangular lattice (TR), z_max = 6: L x L nodes, L even, L >= 4.
+
+    Rectangular cell 1 x sqrt(3) with two nodes, (0, 0) and (1/2, sqrt(3)/2):
+    rows at spacing sqrt(3)/2, odd rows shifted by 1/2.  L x L/2 cells, box
+    L x L sqrt(3)/2 (SPEC §1).
+    """
     # Rectangular cell of two rows: row 0 at y = 0, row 1 at y = sqrt(3)/2
     # shifted by 1/2, so L x L nodes need L/2 cells along y (L even).
     h = math.sqrt(3.0) / 2.0
@@ -119,23 +190,243 @@ def _triangular() -> UnitCell:
         ),
         z_max=6,
         cells_per_size=lambda L: (L, L // 2),
-        size_rule=_even_at_least(4),
+        size_rule=_size_rule(4, 2),
     )
 
 
-#: Registered lattices: name -> factory of its :class:`UnitCell`.
+def _square() -> UnitCell:
+    """Square lattice (SQ), z_max = 4: L x L nodes, L >= 3.
+
+    Unit cell 1 x 1 with one node at the origin; bonds along x and y, so one
+    bond family lies along the load axis.  L x L cells, box L x L.
+    """
+    return UnitCell(
+        name="square",
+        cell=(1.0, 1.0),
+        basis=((0.0, 0.0),),
+        bonds=((0, 0, (1, 0)), (0, 0, (0, 1))),
+        z_max=4,
+        cells_per_size=lambda L: (L, L),
+        size_rule=_size_rule(3),
+    )
+
+
+def _diamond2d() -> UnitCell:
+    """2D diamond lattice (D2): the square lattice rotated by 45 degrees,
+    z_max = 4.  L x L nodes, L even, L >= 4.
+
+    Square cell of edge sqrt(2) with two nodes, (0, 0) and
+    (sqrt(2)/2, sqrt(2)/2); every bond lies along a diagonal.  A row of
+    constant y holds one node per cell at spacing sqrt(2), and rows are
+    sqrt(2)/2 apart, so L nodes per row and L rows take L x L/2 cells:
+    box L sqrt(2) x L / sqrt(2) (like the triangular lattice, L counts the
+    nodes of a row and the rows).
+    """
+    s = math.sqrt(2.0)
+    h = s / 2.0
+    return UnitCell(
+        name="diamond2d",
+        cell=(s, s),
+        basis=((0.0, 0.0), (h, h)),
+        # the four diagonal neighbours of the corner node are centre nodes
+        bonds=(
+            (0, 1, (0, 0)),
+            (0, 1, (-1, 0)),
+            (0, 1, (0, -1)),
+            (0, 1, (-1, -1)),
+        ),
+        z_max=4,
+        cells_per_size=lambda L: (L, L // 2),
+        size_rule=_size_rule(4, 2),
+    )
+
+
+def _honeycomb() -> UnitCell:
+    """Honeycomb lattice (HC), z_max = 3, one bond family parallel to y (the
+    load axis).  L x L nodes, L even, L >= 4.
+
+    Rectangular cell sqrt(3) x 3 with four nodes: (0, 0), (sqrt(3)/2, 1/2),
+    (sqrt(3)/2, 3/2), (0, 2); the bonds 0-3 (through the y boundary of the
+    cell) and 1-2 are vertical, the other four at +-30 degrees from x.
+    L/2 x L/2 cells, box (sqrt(3)/2) L x (3/2) L.
+    """
+    r = math.sqrt(3.0) / 2.0
+    return UnitCell(
+        name="honeycomb",
+        cell=(2.0 * r, 3.0),
+        basis=((0.0, 0.0), (r, 0.5), (r, 1.5), (0.0, 2.0)),
+        bonds=(
+            (0, 3, (0, -1)),
+            (0, 1, (0, 0)),
+            (0, 1, (-1, 0)),
+            (1, 2, (0, 0)),
+            (2, 3, (0, 0)),
+            (2, 3, (1, 0)),
+        ),
+        z_max=3,
+        cells_per_size=lambda L: (L // 2, L // 2),
+        size_rule=_size_rule(4, 2),
+    )
+
+
+def _honeycomb_x() -> UnitCell:
+    """Honeycomb lattice with one bond family parallel to x (HC rotated by 90
+    degrees), z_max = 3.  L x L nodes, L even, L >= 4.
+
+    Rectangular cell 3 x sqrt(3) with four nodes: (0, 0), (1/2, sqrt(3)/2),
+    (3/2, sqrt(3)/2), (2, 0).  L/2 x L/2 cells, box (3/2) L x (sqrt(3)/2) L.
+    """
+    return _swap_xy(_honeycomb(), "honeycomb-x")
+
+
+def _kagome() -> UnitCell:
+    """Kagome lattice, z_max = 4 (isostatic in 2D): 3 L^2 / 4 nodes, L a
+    multiple of 4, L >= 4.
+
+    Rectangular cell 2 x 2 sqrt(3) with six nodes: (0, 0), (1, 0),
+    (1/2, sqrt(3)/2), (0, sqrt(3)), (1, sqrt(3)), (3/2, 3 sqrt(3)/2).  Full
+    lines of nodes at spacing 1 run along 0, 60 and 120 degrees; every node
+    sits on two of them.  L/2 x L/4 cells, box L x L sqrt(3)/2: the box of the
+    triangular lattice of the same L, with a quarter of its nodes removed, so
+    N = 3 L^2 / 4 and 3 L^2 / 2 bonds.
+    """
+    h = math.sqrt(3.0) / 2.0
+    return UnitCell(
+        name="kagome",
+        cell=(2.0, 4.0 * h),
+        basis=((0.0, 0.0), (1.0, 0.0), (0.5, h), (0.0, 2.0 * h), (1.0, 2.0 * h), (1.5, 3.0 * h)),
+        bonds=(
+            # horizontal lines at y = 0 and y = sqrt(3)
+            (0, 1, (0, 0)),
+            (1, 0, (1, 0)),
+            (3, 4, (0, 0)),
+            (4, 3, (1, 0)),
+            # the up-triangle 0-1-2 and the down-triangle 2-3-4
+            (0, 2, (0, 0)),
+            (1, 2, (0, 0)),
+            (2, 3, (0, 0)),
+            (2, 4, (0, 0)),
+            # node 5 joins the line at y = sqrt(3) below and y = 2 sqrt(3) above
+            (4, 5, (0, 0)),
+            (3, 5, (-1, 0)),
+            (5, 1, (0, 1)),
+            (5, 0, (1, 1)),
+        ),
+        z_max=4,
+        cells_per_size=lambda L: (L // 2, L // 4),
+        size_rule=_size_rule(4, 4),
+    )
+
+
+def _fcc() -> UnitCell:
+    """Face-centred cubic lattice (FCC), z_max = 12: 4 L^3 nodes, L >= 2.
+
+    Cubic cell of edge sqrt(2) (nearest-neighbour distance 1) with four
+    nodes, the corner (0, 0, 0) and the face centres (a/2, a/2, 0),
+    (a/2, 0, a/2), (0, a/2, a/2).  L^3 cells, box L sqrt(2) on each side.
+    """
+    a = math.sqrt(2.0)
+    h = a / 2.0
+    cell = (a, a, a)
+    basis = ((0.0, 0.0, 0.0), (h, h, 0.0), (h, 0.0, h), (0.0, h, h))
+    return UnitCell(
+        name="fcc",
+        cell=cell,
+        basis=basis,
+        bonds=_nearest_neighbour_bonds(cell, basis),
+        z_max=12,
+        cells_per_size=lambda L: (L, L, L),
+        size_rule=_size_rule(2),
+    )
+
+
+def _diamond3d() -> UnitCell:
+    """3D diamond lattice (D3), z_max = 4: 8 L^3 nodes, L >= 1.
+
+    Cubic cell of edge a = 4 / sqrt(3) (nearest-neighbour distance
+    a sqrt(3) / 4 = 1) with eight nodes: the FCC basis and the same shifted by
+    (a/4, a/4, a/4); each node has four tetrahedral neighbours of the other
+    sublattice.  L^3 cells, box L a on each side (a = 2.31 > 2 already
+    separates every bond from its images at L = 1).
+    """
+    a = 4.0 / math.sqrt(3.0)
+    h, q = a / 2.0, a / 4.0
+    fcc = ((0.0, 0.0, 0.0), (h, h, 0.0), (h, 0.0, h), (0.0, h, h))
+    basis = fcc + tuple((x + q, y + q, z + q) for x, y, z in fcc)
+    cell = (a, a, a)
+    return UnitCell(
+        name="diamond3d",
+        cell=cell,
+        basis=basis,
+        bonds=_nearest_neighbour_bonds(cell, basis),
+        z_max=4,
+        cells_per_size=lambda L: (L, L, L),
+        size_rule=_size_rule(1),
+    )
+
+
+def _cubic() -> UnitCell:
+    """Simple cubic lattice (SC), z_max = 6: L^3 nodes, L >= 3.
+
+    Unit cube with one node at the origin; bonds along x, y and z.  L^3
+    cells, box L on each side.
+    """
+    return UnitCell(
+        name="cubic",
+        cell=(1.0, 1.0, 1.0),
+        basis=((0.0, 0.0, 0.0),),
+        bonds=((0, 0, (1, 0, 0)), (0, 0, (0, 1, 0)), (0, 0, (0, 0, 1))),
+        z_max=6,
+        cells_per_size=lambda L: (L, L, L),
+        size_rule=_size_rule(3),
+    )
+
+
+#: Registered lattices: canonical name -> factory of its :class:`UnitCell`.
 LATTICES: dict[str, Callable[[], UnitCell]] = {
     "triangular": _triangular,
+    "square": _square,
+    "diamond2d": _diamond2d,
+    "honeycomb": _honeycomb,
+    "honeycomb-x": _honeycomb_x,
+    "kagome": _kagome,
+    "fcc": _fcc,
+    "diamond3d": _diamond3d,
+    "cubic": _cubic,
+}
+
+#: Other accepted names (lower case) -> canonical name: the reference paper's
+#: abbreviations and a few spellings.  Lookup is case-insensitive.
+LATTICE_ALIASES: dict[str, str] = {
+    "tr": "triangular",
+    "sq": "square",
+    "d2": "diamond2d",
+    "hc": "honeycomb",
+    "hc-x": "honeycomb-x",
+    "d3": "diamond3d",
+    "sc": "cubic",
 }
 
 
+def canonical_lattice_name(name: str) -> str:
+    """The canonical name of lattice ``name`` (case-insensitive, aliases resolved).
+
+    Raises :class:`~netfrac.errors.ParameterError` for an unknown name.
+    """
+    if not isinstance(name, str):
+        raise ParameterError("lattice", f"must be a name (got {name!r})")
+    key = name.strip().lower()
+    key = LATTICE_ALIASES.get(key, key)
+    if key not in LATTICES:
+        known = ", ".join(list(LATTICES) + [a.upper() for a in LATTICE_ALIASES])
+        raise ParameterError("lattice", f"unknown lattice {name!r}; known: {known}")
+    return key
+
+
 def get_unit_cell(name: str) -> UnitCell:
-    try:
-        return LATTICES[name]()
-    except KeyError:
-        raise ParameterError(
-            "lattice", f"unknown lattice {name!r}; known: {', '.join(sorted(LATTICES))}"
-        ) from None
+    """The :class:`UnitCell` of lattice ``name`` (a canonical name or an alias,
+    any case); its ``name`` is the canonical one."""
+    return LATTICES[canonical_lattice_name(name)]()
 
 
 def build_lattice(name: str, size: int) -> LatticeGraph:

@@ -1,0 +1,121 @@
+"""Boundaries and loading modes (SPEC §3)."""
+
+import numpy as np
+import pytest
+
+from netfrac.errors import ParameterError
+from netfrac.io import read_run, write_run
+from netfrac.network import BOUNDARIES, NetworkSpec, ThresholdSpec, build_network
+from netfrac.protocol import ProtocolOptions, ProtocolState, StepRecord, quasistatic
+from netfrac.protocol.connectivity import connects
+from netfrac.protocol.loading import make_loading
+from netfrac.simulation import simulate
+
+
+def run_states(net, options):
+    state = ProtocolState.at_rest(net)
+    steps = [r for r in quasistatic(net, options, state) if isinstance(r, StepRecord)]
+    return state, steps
+
+
+def test_constant_area_box_keeps_its_area():
+    net = build_network(NetworkSpec(size=8, occupation=0.8, seed=1, boundary="constant-area"))
+    loading = make_loading("uniaxial", net)
+    a0 = abs(np.linalg.det(net.box))
+    for eps in (0.0, 0.01, 0.2, 1.0):
+        box = loading.box(eps)
+        assert abs(np.linalg.det(box)) == pytest.approx(a0, rel=1e-12)
+        assert box[1, 1] == pytest.approx(net.box[1, 1] * (1 + eps), rel=1e-12)
+    state, steps = run_states(net, ProtocolOptions(max_breaks=3))
+    assert abs(np.linalg.det(state.box)) == pytest.approx(a0, rel=1e-12)
+    assert state.box[0, 0] < net.box[0, 0]
+
+
+def test_affine_walls_rows_move_exactly_affinely_and_free_in_x():
+    net = build_network(NetworkSpec(size=8, occupation=0.8, seed=2, boundary="affine-walls"))
+    assert np.all(net.shifts[:, 1] == 0)  # y is not periodic
+    bottom, top = net.walls
+    assert len(bottom) == len(top) == 8
+    state, steps = run_states(net, ProtocolOptions(max_strain=0.05))
+    eps = state.strain
+    walls = np.concatenate([bottom, top])
+    np.testing.assert_allclose(state.positions[walls, 1], net.positions[walls, 1] * (1 + eps), rtol=1e-12, atol=1e-12)
+    # x is free: the wall nodes relax sideways
+    assert np.abs(state.positions[walls, 0] - net.positions[walls, 0]).max() > 1e-6
+
+
+def test_affine_walls_failure_means_no_cluster_joins_the_walls():
+    net = build_network(NetworkSpec(size=8, occupation=0.8, seed=3, boundary="affine-walls"))
+    res = simulate(NetworkSpec(), ProtocolOptions(), network=net)
+    assert res.status == "completed"
+    bottom, top = net.walls
+    assert not connects(net, res.final_intact, bottom, top)
+    # one bond earlier the walls were still joined
+    before = res.final_intact.copy()
+    before[res.breaks["bond"][-1]] = True
+    assert connects(net, before, bottom, top)
+
+
+def test_free_x_has_no_bond_crossing_x_and_keeps_the_same_dilution():
+    periodic = build_network(NetworkSpec(size=8, occupation=0.7, seed=4))
+    free = build_network(NetworkSpec(size=8, occupation=0.7, seed=4, boundary="free-x"))
+    assert np.all(free.shifts[:, 0] == 0)
+    ids_p = set(periodic.metadata["lattice_bond_id"].tolist())
+    ids_f = set(free.metadata["lattice_bond_id"].tolist())
+    assert ids_f < ids_p
+    crossing = periodic.shifts[:, 0] != 0
+    assert len(ids_p - ids_f) == crossing.sum()
+    # triangular: each row has one horizontal bond and (every other row) two
+    # inclined ones through the x boundary: 3 L / 2 per L rows... counted directly
+    lattice = build_network(NetworkSpec(size=8, occupation=1.0))
+    assert free.n_lattice_bonds == lattice.N_in - int(np.sum(lattice.shifts[:, 0] != 0))
+
+
+def test_shear_stress_of_the_undiluted_triangular_lattice():
+    """sigma_xy = mu gamma / d with mu = sqrt(3)/4 (the paper's 1/d convention)."""
+    net = build_network(NetworkSpec(size=8, occupation=1.0, threshold=ThresholdSpec.constant(0.5)))
+    state, steps = run_states(net, ProtocolOptions(loading="shear", max_strain=0.004))
+    mu = np.sqrt(3) / 4
+    for s in steps[1:]:
+        assert s.stress == pytest.approx(mu * s.strain / 2, rel=2 * s.strain)
+    assert state.box[0, 1] == pytest.approx(0.004 * net.box[1, 1])
+
+
+def test_shear_needs_the_periodic_box():
+    net = build_network(NetworkSpec(size=8, occupation=1.0, boundary="free-x"))
+    with pytest.raises(ParameterError, match="loading"):
+        make_loading("shear", net)
+    with pytest.raises(ParameterError, match="loading"):
+        ProtocolOptions(loading="torsion")
+    with pytest.raises(ParameterError, match="boundary"):
+        NetworkSpec(boundary="open")
+
+
+def test_weibull_thresholds():
+    spec = NetworkSpec(size=32, occupation=1.0, seed=5, threshold=ThresholdSpec.weibull(2.0, 0.1))
+    net = build_network(spec)
+    lam = net.threshold
+    assert np.all(lam > 0)
+    # P(lambda < scale) = 1 - 1/e, binomial tolerance
+    frac = np.mean(lam < 0.1)
+    assert abs(frac - (1 - np.exp(-1))) < 5 * np.sqrt(0.25 / lam.size)
+    assert spec.threshold.mean == pytest.approx(0.1 * 0.886226925, rel=1e-6)
+    assert abs(lam.mean() - spec.threshold.mean) < 5 * lam.std() / np.sqrt(lam.size)
+    with pytest.raises(ParameterError, match="weibull"):
+        ThresholdSpec.weibull(0.0, 0.1)
+
+
+@pytest.mark.parametrize("boundary", BOUNDARIES)
+def test_every_boundary_runs_to_failure_and_round_trips(tmp_path, boundary):
+    spec = NetworkSpec(size=8, occupation=0.8, seed=6, boundary=boundary)
+    res = simulate(spec)
+    assert res.status == "completed", res.reason
+    assert res.observables["N_f"] > 0 and res.observables["sigma_c"] > 0
+    back = read_run(write_run(tmp_path / "r.h5", res))
+    assert back.network.boundary == boundary
+    assert np.array_equal(back.steps["stress"], res.steps["stress"])
+
+
+def test_shear_run_to_failure():
+    res = simulate(NetworkSpec(size=8, occupation=0.8, seed=7), ProtocolOptions(loading="shear"))
+    assert res.status == "completed" and res.observables["sigma_c"] > 0
