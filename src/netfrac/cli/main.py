@@ -109,8 +109,10 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         network = network.__class__(**{**network.__dict__, "threshold": draw_thresholds(thr, network.N_in, seed)})
         source = {"kind": "lammps-data", "file": str(network_file),
                   "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest()}
-        spec = NetworkSpec(lattice=lattice, size=size if size % 2 == 0 and size >= 4 else 4,
-                           occupation=occupation, dilution=dilution, threshold=thr, seed=seed)
+        # the spec only carries the thresholds and the seed: the lattice,
+        # size and occupation of an imported network are those of the file
+        spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
+                           threshold=thr, seed=seed)
         if boundary != "periodic":
             raise ParameterError("boundary", "an imported network is used as it is (periodic)")
     else:

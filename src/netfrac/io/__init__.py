@@ -1,7 +1,11 @@
 """File formats: the only package that imports h5py (and later pyarrow, gsd)."""
 
+from .checkpoint import checkpoint_path, read_checkpoint, write_checkpoint
 from .lammps import read_lammps_data, write_lammps_data
 from .._files import atomic_path
 from .runfile import FORMAT_VERSION, read_run, write_run
 
-__all__ = ["FORMAT_VERSION", "atomic_path", "read_lammps_data", "read_run", "write_lammps_data", "write_run"]
+__all__ = [
+    "checkpoint_path",
+    "read_checkpoint",
+    "write_checkpoint","FORMAT_VERSION", "atomic_path", "read_lammps_data", "read_run", "write_lammps_data", "write_run"]

@@ -12,7 +12,26 @@ Nodes are numbered row by row (sorted by z, then y, then x) and bonds sorted by
 their first node, so that a pass over the bonds touches node memory almost
 sequentially (memory locality is what bounds the force kernel).
 
-Adding a lattice is adding one factory to :data:`LATTICES`.
+Registered lattices (:data:`LATTICES`; nodes N for the user size L):
+
+==============  ======  =====  ========  ==========================
+name            alias   z_max  N         L
+==============  ======  =====  ========  ==========================
+triangular      TR      6      L^2       even, >= 4
+square          SQ      4      L^2       >= 3
+diamond2d       D2      4      L^2       even, >= 4
+honeycomb       HC      3      L^2       even, >= 4 (bonds along y)
+honeycomb-x     HC-X    3      L^2       even, >= 4 (bonds along x)
+kagome                  4      3 L^2/4   multiple of 4
+fcc             FCC     12     4 L^3     >= 2
+diamond3d       D3      4      8 L^3     >= 1
+cubic           SC      6      L^3       >= 3
+==============  ======  =====  ========  ==========================
+
+Names are looked up case-insensitively, aliases included
+(:data:`LATTICE_ALIASES`); the canonical name is what a
+:class:`LatticeGraph` stores.  Adding a lattice is adding one factory to
+:data:`LATTICES`.
 """
 
 from __future__ import annotations
@@ -129,7 +148,7 @@ def _nearest_neighbour_bonds(
     """All bonds of length ``distance`` between basis nodes of neighbouring
     cells, each listed once as ``(a, b, offset)``.
 
-    Used for the 3D cells, whose bond tables (up to 96 entries) are error-prone
+    Used for the 3D cells, whose bond tables (24 entries for FCC) are error-prone
     to write by hand.  A bond and its reverse ``(b, a, -offset)`` are the same
     bond: the one kept has a < b, or a == b and the first nonzero offset
     component positive.  Offsets in {-1, 0, 1} suffice because every cell edge

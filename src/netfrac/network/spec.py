@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
-from ..lattice import build_lattice, get_unit_cell
+from ..lattice import build_lattice, canonical_lattice_name
 from .network import BOUNDARIES, Network, bond_vectors_at_rest
 
 DILUTIONS = ("bernoulli", "exact")
@@ -116,7 +116,8 @@ class NetworkSpec:
     seed: int = 0
 
     def __post_init__(self):
-        get_unit_cell(self.lattice)  # validates the name
+        # validates the name; the run file records the canonical one ("SQ" -> "square")
+        object.__setattr__(self, "lattice", canonical_lattice_name(self.lattice))
         p = self.occupation
         if not (isinstance(p, (int, float)) and math.isfinite(p) and 0.0 < p <= 1.0):
             raise ParameterError("occupation", f"p must be in (0, 1] (got {p})")

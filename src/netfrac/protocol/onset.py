@@ -27,48 +27,52 @@ ONSETS = ("bracket", "decade")
 STEP_SLACK = 1e-9
 
 
-class DecadeRefinement:
+class _Onset:
+    """Common part: ``state`` is a plain dict (JSON-able) holding all the
+    locator remembers, so that a checkpoint can store it."""
+
     def __init__(self, base: float, minimum: float):
         self.base = base
         self.minimum = minimum
-        self.d_eps = base
-
-    def next_step(self, strain: float, ratio_at) -> float:
-        return self.d_eps
+        self.state = self.initial_state()
 
     def may_refine(self, d_eps: float) -> bool:
         return d_eps > self.minimum * (1.0 + STEP_SLACK)
 
-    def rejected(self, lo: float, hi: float, bond: int, ratio: float) -> None:
-        self.d_eps /= 10.0
 
-    def accepted(self, strain: float) -> None:
-        pass
+class DecadeRefinement(_Onset):
+    def initial_state(self) -> dict:
+        return {"d_eps": self.base}
+
+    def next_step(self, strain: float, ratio_at) -> float:
+        return self.state["d_eps"]
+
+    def rejected(self, lo: float, hi: float, bond: int, ratio: float) -> None:
+        self.state["d_eps"] /= 10.0
 
     def avalanche(self) -> None:
-        self.d_eps = self.base
+        self.state["d_eps"] = self.base
 
 
-class Bracketing:
-    def __init__(self, base: float, minimum: float):
-        self.base = base
-        self.minimum = minimum
-        self.hi = None  # smallest strain known to put a bond over threshold
-        self.bond = -1  # the top bond there, and its ratio
-        self.ratio = 0.0
+class Bracketing(_Onset):
+    def initial_state(self) -> dict:
+        # hi: smallest strain known to put a bond over threshold (None: none
+        # known since the last avalanche); bond, ratio: the top bond there
+        return {"hi": None, "bond": -1, "ratio": 0.0}
 
     def next_step(self, strain: float, ratio_at) -> float:
         """Step from the accepted strain ``strain``; ``ratio_at(bond)`` gives
         a bond's ratio in the current (accepted) state."""
-        if self.hi is None:
+        st = self.state
+        if st["hi"] is None:
             return self.base
-        lo, hi, m = strain, self.hi, self.minimum
+        lo, hi, m = strain, st["hi"], self.minimum
         width = hi - lo
         if width <= 2.0 * m:
             return m
-        r_lo = ratio_at(self.bond)
-        if self.ratio > r_lo and r_lo < 1.0:
-            estimate = lo + width * (1.0 - r_lo) / (self.ratio - r_lo)
+        r_lo = ratio_at(st["bond"])
+        if st["ratio"] > r_lo and r_lo < 1.0:
+            estimate = lo + width * (1.0 - r_lo) / (st["ratio"] - r_lo)
         else:
             estimate = lo + 0.5 * width
         target = estimate - 0.25 * m
@@ -76,17 +80,11 @@ class Bracketing:
         target = min(max(target, lo + m, lo + 0.02 * width), hi - 0.5 * m, lo + 0.98 * width)
         return target - lo
 
-    def may_refine(self, d_eps: float) -> bool:
-        return d_eps > self.minimum * (1.0 + STEP_SLACK)
-
     def rejected(self, lo: float, hi: float, bond: int, ratio: float) -> None:
-        self.hi, self.bond, self.ratio = hi, bond, ratio
-
-    def accepted(self, strain: float) -> None:
-        pass
+        self.state.update(hi=float(hi), bond=int(bond), ratio=float(ratio))
 
     def avalanche(self) -> None:
-        self.hi = None
+        self.state["hi"] = None
 
 
 def make_onset(name: str, base: float, minimum: float):

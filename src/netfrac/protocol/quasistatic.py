@@ -110,7 +110,16 @@ class ProtocolOptions:
 
 @dataclass
 class ProtocolState:
-    """The evolving configuration: node positions, box, intact bonds, strain."""
+    """Everything the protocol carries from one strain step to the next.
+
+    The configuration (node positions, box, intact bonds, strain), the
+    counters, and the protocol's memory: the onset locator's bracket or
+    refined step (``onset``, a plain dict) and the predictor's last
+    non-affine displacement (``secant``, ``secant_step``).  Between two step
+    records this is the whole state of a run: saving it (and the records so
+    far) and passing it back to :func:`quasistatic` continues the run
+    exactly, bit for bit.
+    """
 
     positions: np.ndarray
     box: np.ndarray
@@ -119,6 +128,11 @@ class ProtocolState:
     n_broken: int = 0
     relaxations: int = 0
     iterations: int = 0
+    started: bool = False
+    onset: dict | None = None
+    secant: np.ndarray | None = None
+    secant_step: float = 0.0
+    end: EndRecord | None = None
 
     @classmethod
     def at_rest(cls, network) -> "ProtocolState":
@@ -172,22 +186,28 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     def sigma() -> float:
         return float(stress_tensor(st.positions, st.box, network, st.intact)[a, b])
 
-    res = do_relax()
-    if not res.converged:
-        yield _not_converged(res, "at rest")
+    if st.end is not None:  # resumed from the last step record of a finished run
+        yield st.end
         return
-    yield StepRecord(st.strain, sigma(), sigma(), res.energy, st.n_broken, res.iterations, 0, 0)
-    if not loading.spans(st.intact):
-        yield EndRecord("completed", "the network does not span the loading direction at rest")
-        return
+    if not st.started:
+        res = do_relax()
+        if not res.converged:
+            yield _not_converged(res, "at rest")
+            return
+        st.started = True
+        yield StepRecord(st.strain, sigma(), sigma(), res.energy, st.n_broken, res.iterations, 0, 0)
+        if not loading.spans(st.intact):
+            yield EndRecord("completed", "the network does not span the loading direction at rest")
+            return
 
     base = opts.strain_step
     onset = make_onset(opts.onset, base, opts.min_strain_step)
+    if st.onset is None:
+        st.onset = onset.state
+    onset.state = st.onset  # the locator's memory lives in the state
     n_rejected = 0
     rejected_iterations = 0
     use_secant = opts.predictor == "secant"
-    secant = None  # non-affine displacement of the last relaxation, unbroken since
-    secant_step = base
     while True:
         if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
             yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
@@ -199,16 +219,16 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         loading.apply(st.positions, st.box, new_strain)
         if use_secant:
             affine_start = st.positions.copy()
-            if secant is not None:
-                st.positions += (d_eps / secant_step) * secant
+            if st.secant is not None:
+                st.positions += (d_eps / st.secant_step) * st.secant
         res = do_relax()
         if not res.converged:
             yield _not_converged(res, f"at strain {new_strain:.6g}")
             return
         if use_secant:
             # the non-affine displacement of this step, for the next one
-            secant = st.positions - affine_start
-            secant_step = d_eps
+            st.secant = st.positions - affine_start
+            st.secant_step = d_eps
         best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
         if n_over == 0:
             st.strain = new_strain
@@ -250,12 +270,15 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 end = EndRecord("stopped", f"maximum number of breaks {opts.max_breaks} reached")
                 break
             best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+        # the state is made consistent before the record goes out, so that
+        # an observer may checkpoint it at any step record
+        onset.avalanche()
+        st.secant = None
+        st.end = end
         yield StepRecord(
             st.strain, stress_pre, stress_now, energy_now, st.n_broken, step_iterations, n_rejected, rejected_iterations
         )
         n_rejected = rejected_iterations = 0
-        onset.avalanche()
-        secant = None
         if end is not None:
             yield end
             return
