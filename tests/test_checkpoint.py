@@ -61,3 +61,43 @@ def test_checkpoint_every_breaks_option(tmp_path):
              checkpoint=Checkpointing(path=ckpt, every_breaks=10, every_seconds=None))
     levels = sorted(set(seen))
     assert levels and all(b - a >= 10 for a, b in zip(levels, levels[1:]))
+
+
+def test_sigkill_during_a_cli_run_then_resume(tmp_path):
+    """A real kill (SIGKILL) of ``netfrac run``; ``--resume`` finishes it with
+    the records of an uninterrupted run, and no file ever looks finished early."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from click.testing import CliRunner
+
+    from netfrac.cli.main import main
+
+    args = ["run", "-L", "32", "-p", "0.65", "--seed", "5", "-q", "--no-plot", "--checkpoint-every-breaks", "1"]
+    out = tmp_path / "killed.h5"
+    ckpt = checkpoint_path(out)
+    proc = subprocess.Popen([sys.executable, "-m", "netfrac.cli.main", *args, "-o", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert ckpt.exists(), "the run ended before it could be killed"
+    assert not out.exists()
+    runner = CliRunner()
+    res = runner.invoke(main, ["run", "--resume", str(out), "-q", "--no-plot"])
+    assert res.exit_code == 0, res.output
+    assert out.exists() and not ckpt.exists()
+    twin = tmp_path / "twin.h5"
+    assert runner.invoke(main, [*args, "-o", str(twin)]).exit_code == 0
+    for view in ("--curve", "--events"):
+        a = runner.invoke(main, ["show", str(out), view]).output
+        b = runner.invoke(main, ["show", str(twin), view]).output
+        assert a == b and len(a.splitlines()) > 20
+    # (a kill during a checkpoint write may leave a hidden temporary file; it
+    # never carries a finished name)
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["killed.h5", "twin.h5"]

@@ -56,6 +56,12 @@ def main():
 @click.option("--max-iter", type=int, default=None, help="FIRE iteration cap per relaxation.")
 @click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
+@click.option("--checkpoint-every-breaks", type=int, default=50, show_default=True,
+              help="Checkpoint (OUTPUT.ckpt) after this many more breaks; 0: never by count.")
+@click.option("--checkpoint-every-minutes", type=float, default=5.0, show_default=True,
+              help="Checkpoint after this many minutes; 0: never by time.")
+@click.option("--resume", "resume_file", type=click.Path(dir_okay=False), default=None,
+              help="Continue the run whose output (or .ckpt) file this is; other run options are ignored.")
 @click.option("--no-plot", is_flag=True, help="Do not write the pictures.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress display.")
 def run(**kw):
@@ -71,14 +77,42 @@ def run(**kw):
 def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
          seed, f_rms, strain_step,
          min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
-         network_file, output, no_plot, quiet):
+         network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
     from ..errors import ParameterError
-    from ..io import read_lammps_data, write_run
+    from ..io import read_lammps_data
     from ..minimize import FireOptions
     from ..network import NetworkSpec, ThresholdSpec
     from ..network.spec import draw_thresholds
     from ..protocol import ProtocolOptions
-    from ..simulation import simulate
+    from ..io import checkpoint_path
+    from ..simulation import Checkpointing, resume, simulate
+
+    if checkpoint_every_breaks < 0 or checkpoint_every_minutes < 0:
+        raise ParameterError("checkpoint-every-breaks", "checkpoint intervals must be >= 0")
+
+    def checkpointing(out):
+        return Checkpointing(
+            path=checkpoint_path(out),
+            every_breaks=checkpoint_every_breaks or None,
+            every_seconds=checkpoint_every_minutes * 60 or None,
+        )
+
+    if resume_file is not None:
+        from ..errors import RunFileError
+
+        src = Path(resume_file)
+        ckpt = src if src.suffix == ".ckpt" else checkpoint_path(src)
+        out = ckpt.with_suffix("") if src.suffix == ".ckpt" else src
+        if not ckpt.is_file():
+            raise RunFileError(f"{ckpt}: no checkpoint to resume from")
+        observers = [] if quiet else [_progress_observer()]
+        try:
+            result = resume(ckpt, observers=observers, checkpoint=checkpointing(out))
+        finally:
+            for obs in observers:
+                obs.close()
+        _finish(result, out, no_plot)
+        return
 
     if sum(x is not None for x in (threshold, threshold_range, threshold_weibull)) > 1:
         raise ParameterError("threshold", "give one of --threshold, --threshold-range, --threshold-weibull")
@@ -124,11 +158,19 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
 
     observers = [] if quiet else [_progress_observer()]
     try:
-        result = simulate(spec, options, network=network, source=source, observers=observers)
+        result = simulate(spec, options, network=network, source=source, observers=observers,
+                          checkpoint=checkpointing(out))
     finally:
         for obs in observers:
             obs.close()
+    _finish(result, out, no_plot)
+
+
+def _finish(result, out, no_plot):
+    from ..io import checkpoint_path, write_run
+
     write_run(out, result)
+    checkpoint_path(out).unlink(missing_ok=True)  # the run file supersedes it
     click.echo(f"wrote {out}")
     if not no_plot:
         from ..analysis.plots import save_run_pictures
