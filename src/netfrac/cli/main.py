@@ -332,5 +332,77 @@ def lattices(size):
             click.echo(f"{head} {uc.n_nodes(size):12d} {uc.n_bonds(size):12d}")
 
 
+@main.group()
+def campaign():
+    """Grids of runs: run (resumable), status, collect into Parquet."""
+
+
+def _load_campaign(path):
+    from ..campaign import CampaignSpecError, load_spec
+
+    try:
+        return load_spec(path)
+    except CampaignSpecError as exc:
+        raise _Exit2(str(exc)) from None
+
+
+def _campaign_dir_spec(directory):
+    d = Path(directory)
+    if (d / "campaign.toml").is_file():
+        spec = _load_campaign(d / "campaign.toml")
+        # the folder given wins over the spec's relative output
+        from dataclasses import replace
+
+        return replace(spec, output=d)
+    raise _Exit2(f"{d}: not a campaign folder (no campaign.toml)")
+
+
+@campaign.command("run")
+@click.argument("spec_file", type=click.Path(dir_okay=False))
+@click.option("-j", "--workers", type=int, default=None, help="Local processes [default: all cores; 0: in this process].")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Submit to this Dask distributed scheduler.")
+@click.option("--retry-failed", is_flag=True, help="Run the failed runs again.")
+@click.option("-q", "--quiet", is_flag=True)
+def campaign_run(spec_file, workers, scheduler, retry_failed, quiet):
+    """Run every unfinished run of SPEC_FILE (TOML); safe to interrupt and restart."""
+    from ..campaign import run_campaign
+
+    spec = _load_campaign(spec_file)
+    if workers is not None and workers < 0:
+        raise _Exit2("--workers: must be >= 0")
+    st = run_campaign(spec, workers=workers, scheduler=scheduler, retry_failed=retry_failed, progress=not quiet)
+    click.echo(f"{spec.output}: {st['done']} done, {st['failed']} failed, {st['remaining']} remaining of {st['total']}")
+
+
+@campaign.command("status")
+@click.argument("directory", type=click.Path(file_okay=False))
+def campaign_status_cmd(directory):
+    """Summarize a campaign folder: runs done, failed, remaining."""
+    import json as _json
+
+    from ..campaign import campaign_status
+
+    spec = _campaign_dir_spec(directory)
+    st = campaign_status(spec)
+    click.echo(f"campaign {spec.name} in {directory}")
+    for k in ("total", "done", "failed", "remaining", "checkpointed"):
+        click.echo(f"  {k:13s} {st[k]}")
+    for f in sorted((Path(directory) / "failures").glob("*.json")):
+        rec = _json.loads(f.read_text())
+        click.echo(f"  failed {rec['id']} (attempts {rec['attempts']}): {rec['message'].splitlines()[0][:120]}")
+
+
+@campaign.command("collect")
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="[default: DIRECTORY/runs.parquet]")
+def campaign_collect(directory, output):
+    """Write one Parquet table: one row per run (parameters, seed, status, observables, wall time)."""
+    from ..campaign import collect
+
+    if not (Path(directory) / "runs").is_dir():
+        raise _Exit2(f"{directory}: not a campaign folder (no runs/)")
+    click.echo(f"wrote {collect(directory, output)}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

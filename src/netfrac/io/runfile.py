@@ -147,3 +147,25 @@ def read_run(path) -> RunResult:
         raise
     except (KeyError, ValueError, OSError, TypeError) as exc:
         raise RunFileError(f"{path}: corrupt run file ({exc})") from None
+
+
+def read_run_summary(path) -> dict:
+    """Parameters, status, observables and timing of a run file, without
+    reading its arrays (fast, for campaign tables)."""
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != FORMAT or not bool(f.attrs.get("complete", False)):
+                raise RunFileError(f"{path}: not a complete netfrac run file")
+            return {
+                "parameters": json.loads(f.attrs["parameters"]),
+                "status": str(f.attrs["status"]),
+                "reason": str(f.attrs["reason"]),
+                "seed": int(f.attrs["seed"]),
+                "observables": {k: _obs_value(v) for k, v in f["observables"].attrs.items()},
+                "timing": {k: _obs_value(v) for k, v in f["timing"].attrs.items()},
+            }
+    except RunFileError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise RunFileError(f"{path}: corrupt run file ({exc})") from None

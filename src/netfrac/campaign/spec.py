@@ -1,0 +1,312 @@
+"""The campaign spec (TOML) and its expansion into runs.
+
+Example::
+
+    [campaign]
+    name = "fig1"
+    seed = 2024                 # campaign seed
+    output = "fig1-runs"        # folder, relative to the spec file
+
+    [grid]
+    lattice = ["triangular"]
+    size = [16, 32, 64]
+    configurations = [200, 100, 50]   # per size (or one number for all)
+    occupation = [0.6, 0.65, 0.7]
+    threshold = [0.03, 0.1]           # constant thresholds ...
+    threshold_range = [[0.05, 0.15]]  # ... and/or uniform ranges
+    f_rms = [1e-5]
+    boundary = ["periodic"]
+    loading = ["uniaxial"]
+    dilution = "bernoulli"
+
+    [protocol]                  # any ProtocolOptions field but loading and fire
+    strain_step = 1e-3
+
+    [fire]                      # any FireOptions field but f_rms
+    dt_max = 0.4
+
+    [checkpoint]
+    every_breaks = 50
+    every_minutes = 5
+
+Seeds.  A run's seed derives from the campaign seed and the parameters that
+define its network, (lattice, L, p, dilution, boundary, configuration index),
+through ``numpy.random.SeedSequence``: adding sizes, configurations or grid
+values later never changes an existing run's seed, and runs that differ only
+in thresholds, F_RMS or protocol share their networks (paired comparisons).
+
+Ids.  A run's id is a hash of its canonical parameters: the network spec
+(seed included) and the protocol options, each without the fields left at
+their defaults, so a later netfrac that adds an option keeps the ids.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..minimize import FireOptions
+from ..network import NetworkSpec, ThresholdSpec
+from ..protocol import ProtocolOptions
+
+
+class CampaignSpecError(ValueError):
+    """A campaign spec is invalid; ``key`` names the offending entry."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}")
+
+
+_SECTIONS = {
+    "campaign": {"name", "seed", "output"},
+    "grid": {"lattice", "size", "configurations", "occupation", "threshold", "threshold_range",
+             "f_rms", "boundary", "loading", "dilution"},
+    "protocol": {f.name for f in fields(ProtocolOptions)} - {"fire", "loading"},
+    "fire": {f.name for f in fields(FireOptions)} - {"f_rms"},
+    "checkpoint": {"every_breaks", "every_minutes"},
+}
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run of a campaign."""
+
+    id: str
+    spec: NetworkSpec
+    options: ProtocolOptions
+    configuration: int
+
+    @property
+    def size(self) -> int:
+        return self.spec.size
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    name: str
+    seed: int
+    output: Path
+    lattices: tuple
+    sizes: tuple
+    configurations: tuple
+    occupations: tuple
+    thresholds: tuple
+    f_rms: tuple
+    boundaries: tuple
+    loadings: tuple
+    dilution: str
+    protocol: dict
+    fire: dict
+    checkpoint_every_breaks: int | None
+    checkpoint_every_minutes: float | None
+    source_text: str = ""
+
+
+def _list(grid, key, kind, default=None):
+    if key not in grid:
+        if default is None:
+            raise CampaignSpecError(f"grid.{key}", "missing")
+        return default
+    v = grid[key]
+    if not isinstance(v, list):
+        v = [v]
+    if not v:
+        raise CampaignSpecError(f"grid.{key}", "empty: the grid needs at least one value")
+    for x in v:
+        ok = isinstance(x, kind) and not isinstance(x, bool) if kind is not bool else isinstance(x, bool)
+        if kind is float and isinstance(x, int) and not isinstance(x, bool):
+            ok = True
+        if not ok:
+            raise CampaignSpecError(f"grid.{key}", f"expected {kind.__name__} values (got {x!r})")
+    return tuple(float(x) if kind is float else x for x in v)
+
+
+def parse_spec(text: str, base: Path = Path(".")) -> CampaignSpec:
+    """Parse and validate a campaign spec (TOML text)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignSpecError("toml", str(exc)) from None
+    for section, body in doc.items():
+        if section not in _SECTIONS:
+            raise CampaignSpecError(section, f"unknown section; known: {', '.join(sorted(_SECTIONS))}")
+        if not isinstance(body, dict):
+            raise CampaignSpecError(section, "must be a table")
+        for key in body:
+            if key not in _SECTIONS[section]:
+                raise CampaignSpecError(f"{section}.{key}", "unknown key")
+    camp = doc.get("campaign", {})
+    grid = doc.get("grid")
+    if not grid:
+        raise CampaignSpecError("grid", "missing or empty")
+    seed = camp.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise CampaignSpecError("campaign.seed", f"must be a non-negative integer (got {seed!r})")
+    name = camp.get("name", "campaign")
+    if not isinstance(name, str):
+        raise CampaignSpecError("campaign.name", "must be a string")
+    output = camp.get("output", name)
+    if not isinstance(output, str) or not output:
+        raise CampaignSpecError("campaign.output", "must be a folder name")
+
+    sizes = _list(grid, "size", int)
+    conf = grid.get("configurations")
+    if conf is None:
+        raise CampaignSpecError("grid.configurations", "missing")
+    conf = tuple(conf) if isinstance(conf, list) else (conf,) * len(sizes)
+    if len(conf) != len(sizes):
+        raise CampaignSpecError("grid.configurations", f"needs one count per size ({len(sizes)}), got {len(conf)}")
+    for c in conf:
+        if not isinstance(c, int) or isinstance(c, bool) or c < 1:
+            raise CampaignSpecError("grid.configurations", f"counts must be positive integers (got {c!r})")
+    if len(set(sizes)) != len(sizes):
+        raise CampaignSpecError("grid.size", "sizes must be distinct")
+
+    thresholds = []
+    if "threshold" in grid:
+        thresholds += [("threshold", ThresholdSpec.constant, (v,)) for v in _list(grid, "threshold", float)]
+    if "threshold_range" in grid:
+        rng = grid["threshold_range"]
+        if not isinstance(rng, list) or not rng:
+            raise CampaignSpecError("grid.threshold_range", "must be a non-empty list of [min, max] pairs")
+        for pair in rng:
+            if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, (int, float)) for x in pair)):
+                raise CampaignSpecError("grid.threshold_range", f"each entry must be [min, max] (got {pair!r})")
+            thresholds.append(("threshold_range", ThresholdSpec.uniform, tuple(float(x) for x in pair)))
+    if not thresholds:
+        thresholds = [("threshold", ThresholdSpec.constant, (0.03,))]
+    thr_specs = []
+    for key, make, args in thresholds:
+        try:
+            thr_specs.append(make(*args))
+        except ParameterError as exc:
+            raise CampaignSpecError(f"grid.{key}", str(exc)) from None
+
+    dilution = grid.get("dilution", "bernoulli")
+    if not isinstance(dilution, str):
+        raise CampaignSpecError("grid.dilution", "must be a string")
+    protocol = dict(doc.get("protocol", {}))
+    fire = dict(doc.get("fire", {}))
+    ck = doc.get("checkpoint", {})
+    every_breaks = ck.get("every_breaks", 50)
+    every_minutes = ck.get("every_minutes", 5.0)
+    if not isinstance(every_breaks, int) or every_breaks < 0:
+        raise CampaignSpecError("checkpoint.every_breaks", "must be a non-negative integer")
+    if not isinstance(every_minutes, (int, float)) or every_minutes < 0:
+        raise CampaignSpecError("checkpoint.every_minutes", "must be >= 0")
+    spec = CampaignSpec(
+        name=name,
+        seed=seed,
+        output=(base / output),
+        lattices=_list(grid, "lattice", str, ("triangular",)),
+        sizes=sizes,
+        configurations=conf,
+        occupations=_list(grid, "occupation", float),
+        thresholds=tuple(thr_specs),
+        f_rms=_list(grid, "f_rms", float, (1e-5,)),
+        boundaries=_list(grid, "boundary", str, ("periodic",)),
+        loadings=_list(grid, "loading", str, ("uniaxial",)),
+        dilution=dilution,
+        protocol=protocol,
+        fire=fire,
+        checkpoint_every_breaks=every_breaks or None,
+        checkpoint_every_minutes=float(every_minutes) or None,
+        source_text=text,
+    )
+    plan(spec)  # validates every value through the API's own dataclasses
+    return spec
+
+
+def load_spec(path) -> CampaignSpec:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise CampaignSpecError("spec", f"cannot read {path} ({exc.__class__.__name__})") from None
+    return parse_spec(text, base=path.parent)
+
+
+def run_seed(campaign_seed: int, lattice: str, size: int, occupation: float, dilution: str, boundary: str,
+             configuration: int) -> int:
+    """The seed of one configuration: a pure function of the campaign seed and
+    the parameters that define the network (see the module docstring)."""
+    key = json.dumps([lattice, int(size), float(occupation).hex(), dilution, boundary, int(configuration)])
+    words = np.frombuffer(hashlib.sha256(key.encode()).digest()[:16], dtype=np.uint32)
+    state = np.random.SeedSequence([int(campaign_seed), *map(int, words)]).generate_state(2, np.uint32)
+    return int(state[0]) << 31 | int(state[1]) >> 1
+
+
+def _non_default(obj) -> dict:
+    out = {}
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if f.name == "fire":
+            sub = _non_default(v)
+            if sub:
+                out["fire"] = sub
+            continue
+        if f.name == "threshold":
+            out["threshold"] = v.to_dict()
+            continue
+        if v != f.default or f.name in ("lattice", "size", "occupation", "seed"):
+            out[f.name] = v
+    return out
+
+
+def run_id(spec: NetworkSpec, options: ProtocolOptions) -> str:
+    """Hash of the canonical parameters of a run (16 hex digits)."""
+    canonical = json.dumps({"network": _non_default(spec), "protocol": _non_default(options)}, sort_keys=True)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def plan(spec: CampaignSpec) -> list[RunTask]:
+    """Every run of the campaign, largest L first."""
+    tasks = []
+    for lattice in spec.lattices:
+        for size, n_conf in zip(spec.sizes, spec.configurations):
+            for p in spec.occupations:
+                for boundary in spec.boundaries:
+                    for c in range(n_conf):
+                        seed = run_seed(spec.seed, lattice, size, p, spec.dilution, boundary, c)
+                        for thr in spec.thresholds:
+                            for f_rms in spec.f_rms:
+                                for loading in spec.loadings:
+                                    tasks.append(_task(spec, lattice, size, p, boundary, thr, f_rms, loading, seed, c))
+    tasks.sort(key=lambda t: -t.size)
+    return tasks
+
+
+def _task(spec, lattice, size, p, boundary, thr, f_rms, loading, seed, c) -> RunTask:
+    try:
+        net = NetworkSpec(lattice=lattice, size=size, occupation=p, dilution=spec.dilution,
+                          threshold=thr, boundary=boundary, seed=seed)
+        from ..lattice import build_lattice  # noqa: F401  (size rules live with the lattice)
+        from ..lattice.unitcell import get_unit_cell
+
+        msg = get_unit_cell(net.lattice).size_rule(size)
+        if msg:
+            raise ParameterError("size", f"L {msg} for {net.lattice}")
+    except ParameterError as exc:
+        raise CampaignSpecError(f"grid.{_GRID_KEY.get(exc.parameter, exc.parameter)}", str(exc)) from None
+    try:
+        fire = FireOptions(**{**spec.fire, "f_rms": f_rms})
+        options = ProtocolOptions(**spec.protocol, loading=loading, fire=fire)
+    except ParameterError as exc:
+        section = "fire" if exc.parameter.replace("-", "_") in _SECTIONS["fire"] else "protocol"
+        if exc.parameter in ("f-rms", "loading"):
+            section = "grid"
+        raise CampaignSpecError(f"{section}.{exc.parameter.replace('-', '_')}", str(exc)) from None
+    except TypeError as exc:
+        raise CampaignSpecError("protocol", str(exc)) from None
+    return RunTask(id=run_id(net, options), spec=net, options=options, configuration=c)
+
+
+_GRID_KEY = {"occupation": "occupation", "size": "size", "lattice": "lattice", "boundary": "boundary",
+             "dilution": "dilution"}

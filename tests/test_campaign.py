@@ -1,0 +1,187 @@
+"""Campaigns: spec parsing, stable seeds and ids, kills, failures, Dask."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+import netfrac.simulation
+from netfrac.campaign import CampaignSpecError, campaign_status, collect, parse_spec, plan, run_campaign
+
+SPEC = """
+[campaign]
+name = "t"
+seed = 11
+output = "out"
+
+[grid]
+size = [8, 16]
+configurations = 2
+occupation = [0.65]
+threshold = [0.03, 0.1]
+"""
+
+
+def spec_in(tmp_path, text=SPEC):
+    return replace(parse_spec(text, base=tmp_path), source_text=text)
+
+
+def table(directory):
+    t = pq.read_table(collect(directory)).to_pylist()
+    return sorted(t, key=lambda r: r["id"])
+
+
+def test_unknown_keys_and_sections_are_named():
+    with pytest.raises(CampaignSpecError) as exc:
+        parse_spec(SPEC.replace("occupation = [0.65]", "occupation = [0.65]\nfoo = 1"))
+    assert exc.value.key == "grid.foo"
+    with pytest.raises(CampaignSpecError) as exc:
+        parse_spec(SPEC + "\n[nonsense]\na = 1\n")
+    assert exc.value.key == "nonsense"
+
+
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ("size = [8, 16]", 'size = ["eight"]', "grid.size"),
+        ("occupation = [0.65]", "occupation = []", "grid.occupation"),
+        ("configurations = 2", "configurations = -3", "grid.configurations"),
+        ("configurations = 2", "configurations = [2]", "grid.configurations"),
+        ("occupation = [0.65]", "occupation = [1.5]", "grid.occupation"),
+        ("size = [8, 16]", "size = [7]\nconfigurations_ = 1", "grid.configurations_"),
+        ("threshold = [0.03, 0.1]", "threshold = [-0.1]", "grid.threshold"),
+        ("seed = 11", "seed = -1", "campaign.seed"),
+        ("size = [8, 16]", "size = [9, 16]", "grid.size"),
+        ('name = "t"', 'name = "t"\nbogus = 2', "campaign.bogus"),
+    ],
+)
+def test_bad_specs_get_one_error_naming_the_key(old, new, key):
+    with pytest.raises(CampaignSpecError) as exc:
+        parse_spec(SPEC.replace(old, new))
+    assert exc.value.key == key, str(exc.value)
+    assert key in str(exc.value)
+
+
+def test_missing_grid_and_bad_protocol_option():
+    with pytest.raises(CampaignSpecError, match="grid"):
+        parse_spec("[campaign]\nseed = 1\n")
+    with pytest.raises(CampaignSpecError, match="protocol.min_strain_step"):
+        parse_spec(SPEC + "\n[protocol]\nmin_strain_step = 1.0\n")
+    with pytest.raises(CampaignSpecError, match="protocol.warp"):
+        parse_spec(SPEC + "\n[protocol]\nwarp = 1.0\n")
+
+
+GOLDEN = {  # (id, L, seed, configuration, lambda) for SPEC; regenerate only on purpose
+    ("3d46cdb99421b409", 16, 3881725730499325706, 0, 0.03),
+    ("cc55a30d70bd5d63", 16, 3881725730499325706, 0, 0.1),
+    ("a00309ca50674d2e", 16, 3001075583988175791, 1, 0.03),
+    ("bca2ee178c95de36", 16, 3001075583988175791, 1, 0.1),
+    ("3e3b692bd7feac5c", 8, 8666238917132067466, 0, 0.03),
+    ("8a156f5f3505853f", 8, 8666238917132067466, 0, 0.1),
+    ("c8a5fec9feb4f4cf", 8, 4616961151626317270, 1, 0.03),
+    ("fc6866e95e133a45", 8, 4616961151626317270, 1, 0.1),
+}
+
+
+def test_golden_ids_and_seeds_and_stability_under_extension():
+    tasks = plan(parse_spec(SPEC))
+    got = {(t.id, t.spec.size, t.spec.seed, t.configuration, t.spec.threshold.value) for t in tasks}
+    assert got == GOLDEN
+    assert [t.size for t in tasks] == sorted((t.size for t in tasks), reverse=True)  # large L first
+    bigger = plan(parse_spec(SPEC.replace("size = [8, 16]", "size = [8, 16, 32]")
+                             .replace("configurations = 2", "configurations = [2, 3, 1]")))
+    old = {t.id: t.spec.seed for t in tasks}
+    new = {t.id: t.spec.seed for t in bigger}
+    assert all(new.get(i) == s for i, s in old.items())
+    assert len(new) == 8 + 2 * 1 + 2  # one more configuration at 16, one at 32, both thresholds
+
+
+def test_runs_differing_only_in_threshold_share_the_network():
+    tasks = plan(parse_spec(SPEC))
+    by = {}
+    for t in tasks:
+        by.setdefault((t.size, t.configuration), set()).add(t.spec.seed)
+    assert all(len(seeds) == 1 for seeds in by.values())
+    assert len({t.id for t in tasks}) == len(tasks)
+
+
+def test_failed_run_is_recorded_the_rest_completes_and_retry_reruns_it(tmp_path, monkeypatch):
+    spec = spec_in(tmp_path)
+    victim = plan(spec)[3].id
+    real = netfrac.simulation.simulate
+
+    def flaky(net_spec, options, **kw):
+        if net_spec.seed == plan(spec)[3].spec.seed and net_spec.threshold.value == plan(spec)[3].spec.threshold.value:
+            raise RuntimeError("injected non-convergence")
+        return real(net_spec, options, **kw)
+
+    monkeypatch.setattr(netfrac.simulation, "simulate", flaky)
+    st = run_campaign(spec, workers=0, progress=False)
+    assert st == {"total": 8, "done": 7, "failed": 1, "remaining": 0, "checkpointed": 0}
+    rec = json.loads((spec.output / "failures" / f"{victim}.json").read_text())
+    assert "injected non-convergence" in rec["message"] and "Traceback" in rec["traceback"]
+    assert rec["attempts"] == 1
+    rows = table(spec.output)
+    assert [r["status"] for r in rows if r["id"] == victim] == ["error"]
+    # a plain restart leaves it alone ...
+    assert run_campaign(spec, workers=0, progress=False)["failed"] == 1
+    # ... --retry-failed runs it again
+    monkeypatch.setattr(netfrac.simulation, "simulate", real)
+    st = run_campaign(spec, workers=0, progress=False, retry_failed=True)
+    assert st["done"] == 8 and st["failed"] == 0
+    assert {r["status"] for r in table(spec.output)} == {"completed"}
+
+
+def test_sigkill_in_the_middle_of_a_campaign_then_restart(tmp_path):
+    text = SPEC.replace("configurations = 2", "configurations = [3, 3]").replace("size = [8, 16]", "size = [16, 24]")
+    spec_file = tmp_path / "c.toml"
+    spec_file.write_text(text)
+    cmd = [sys.executable, "-m", "netfrac.cli.main", "campaign", "run", str(spec_file), "-j", "2", "-q"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = tmp_path / "out" / "runs"
+    deadline = time.time() + 120
+    def finished():
+        return [p for p in runs.glob("*.h5")] if runs.is_dir() else []
+
+    def n_finished():
+        return sum(1 for p in finished() if not p.name.startswith("."))
+
+    while proc.poll() is None and time.time() < deadline and n_finished() < 2:
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = n_finished()
+    assert 0 < n_before < 12, "the campaign should have been killed half way"
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    spec = parse_spec(text, base=tmp_path)
+    assert campaign_status(spec) == {"total": 12, "done": 12, "failed": 0, "remaining": 0, "checkpointed": 0}
+    rows = table(spec.output)
+    assert sorted(r["id"] for r in rows) == sorted(t.id for t in plan(spec))
+    assert all(r["status"] == "completed" for r in rows)
+    # no partial or stray files under finished names
+    assert sorted(p.name for p in runs.iterdir() if not p.name.startswith(".")) == sorted(f"{t.id}.h5" for t in plan(spec))
+
+
+def test_dask_local_cluster_gives_the_same_table_as_the_process_pool(tmp_path):
+    import distributed  # installed with the test extras
+    a = replace(spec_in(tmp_path / "a"), output=tmp_path / "a" / "out")
+    b = replace(spec_in(tmp_path / "b"), output=tmp_path / "b" / "out")
+    run_campaign(a, workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        run_campaign(b, scheduler=cluster.scheduler_address, progress=False)
+    ta, tb = table(a.output), table(b.output)
+    assert len(ta) == len(tb) == 8
+    for ra, rb in zip(ta, tb):
+        for k in ra:
+            if k == "wall_seconds":
+                continue
+            same = ra[k] == rb[k] or (ra[k] != ra[k] and rb[k] != rb[k])  # nan == nan here
+            assert same, (k, ra[k], rb[k])
