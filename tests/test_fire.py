@@ -60,3 +60,18 @@ def test_relaxed_state_needs_no_iterations(make_network):
 def test_bad_options(kw, name):
     with pytest.raises(ParameterError, match=name):
         FireOptions(**kw)
+
+
+def test_largest_hessian_eigenvalue_of_unit_springs(make_network):
+    """Triangular lattice, unit springs and masses: lambda_max = 6 at p = 1
+    (the zone-boundary mode; 2 z_max cos^2 terms sum to 6), less when diluted."""
+    from netfrac.minimize.fire import largest_hessian_eigenvalue, stable_dt_max
+
+    net = make_network(size=8, occupation=1.0)
+    intact = np.ones(net.N_in, bool)
+    lam = largest_hessian_eigenvalue(net.positions, net.box, net, intact, iterations=200)
+    assert lam == pytest.approx(6.0, rel=2e-3)
+    assert stable_dt_max(net.positions, net.box, net, intact) == pytest.approx(0.5 * 2 / np.sqrt(6), rel=1e-2)
+    diluted = make_network(size=16, occupation=0.65, seed=1)
+    lam_d = largest_hessian_eigenvalue(diluted.positions, diluted.box, diluted, np.ones(diluted.N_in, bool), iterations=200)
+    assert 4.5 < lam_d < 6.0

@@ -52,7 +52,8 @@ def main():
 @click.option("--max-overshoot", type=float, default=0.0, show_default=True, help="Refine a one-bond crossing while r_max > 1 + this.")
 @click.option("--max-strain", type=float, default=10.0, show_default=True, help="Stop at this strain.")
 @click.option("--max-breaks", type=int, default=None, help="Stop after this many breaks.")
-@click.option("--dt-max", type=float, default=None, help="FIRE maximum time step [default: 0.4].")
+@click.option("--dt-max", default=None, help="FIRE maximum time step, or 'auto' (half the stability "
+              "limit from the largest Hessian eigenvalue) [default: 0.4].")
 @click.option("--max-iter", type=int, default=None, help="FIRE iteration cap per relaxation.")
 @click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
@@ -86,6 +87,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     from ..protocol import ProtocolOptions
     from ..io import checkpoint_path
     from ..simulation import Checkpointing, resume, simulate
+    from dataclasses import replace
 
     if checkpoint_every_breaks < 0 or checkpoint_every_minutes < 0:
         raise ParameterError("checkpoint-every-breaks", "checkpoint intervals must be >= 0")
@@ -126,7 +128,11 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     if not out.parent.exists():
         raise ParameterError("output", f"folder {out.parent} does not exist")
     fire_kw = {"f_rms": f_rms}
-    if dt_max is not None:
+    if dt_max is not None and dt_max != "auto":
+        try:
+            dt_max = float(dt_max)
+        except ValueError:
+            raise ParameterError("dt-max", f"must be a number or 'auto' (got {dt_max!r})") from None
         fire_kw.update(dt_max=dt_max, dt0=min(FireOptions().dt0, dt_max))
     if max_iter is not None:
         fire_kw["max_iter"] = max_iter
@@ -155,6 +161,14 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         from ..network import build_network
 
         network = build_network(spec)  # validates L before the run starts
+    if dt_max == "auto":
+        import numpy as np
+
+        from ..minimize.fire import stable_dt_max
+
+        dt = stable_dt_max(network.positions, network.box, network, np.ones(network.N_in, bool))
+        fire_kw.update(dt_max=dt, dt0=dt / 10)
+    options = replace(options, fire=FireOptions(**fire_kw))
 
     observers = [] if quiet else [_progress_observer()]
     try:

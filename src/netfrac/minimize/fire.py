@@ -36,7 +36,8 @@ class FireOptions:
     Hessian: for unit springs and masses lambda_max is about 6 (limit about
     0.82), and dt_max near 1 costs about ten times more iterations near the
     isostatic point; the default dt_max = 0.4 is a measured sweet spot
-    (see benchmarks/).
+    (see benchmarks/).  :func:`stable_dt_max` derives dt_max from the
+    network's largest Hessian eigenvalue; ``netfrac run --dt-max auto`` uses it.
     """
 
     f_rms: float = 1e-5
@@ -81,6 +82,43 @@ class RelaxResult:
     energy: float
     rms_force: float
     max_force: float
+
+
+def largest_hessian_eigenvalue(positions, box, network, intact, *, iterations: int = 40, seed: int = 0) -> float:
+    """Estimate of the largest eigenvalue of the Hessian of H at ``positions``
+    by power iteration, with Hessian-vector products from central differences
+    of the forces (unit masses: the squared highest vibration frequency).
+
+    For unit springs it is about 6 (p = 1: 6.0, p = 0.65: 5.65), so the
+    semi-implicit Euler step is stable below 2 / sqrt(6) ~ 0.82.
+    """
+    from ..mechanics import energy_forces
+
+    rng = np.random.default_rng(seed)
+    v = rng.standard_normal(positions.shape)
+    v /= np.linalg.norm(v)
+    h = 1e-6
+    f_plus = np.empty_like(positions)
+    f_minus = np.empty_like(positions)
+    lam = 0.0
+    for _ in range(iterations):
+        energy_forces(positions + h * v, box, network, intact, f_plus)
+        energy_forces(positions - h * v, box, network, intact, f_minus)
+        hv = -(f_plus - f_minus) / (2 * h)
+        lam = float(np.vdot(v, hv))
+        norm = np.linalg.norm(hv)
+        if norm == 0:
+            return 0.0
+        v = hv / norm
+    return lam
+
+
+def stable_dt_max(positions, box, network, intact, *, safety: float = 0.5) -> float:
+    """dt_max = ``safety`` x 2 / sqrt(lambda_max): half the symplectic
+    stability limit (0.41 for unit springs; measured iteration counts are
+    flat between 0.3 and 0.5 and grow tenfold near 0.8 to 1)."""
+    lam = largest_hessian_eigenvalue(positions, box, network, intact, iterations=100)
+    return safety * 2.0 / np.sqrt(max(lam, 1e-12))
 
 
 class Workspace:
