@@ -32,9 +32,10 @@ def fire_relax(
 
     ``variant`` 1: FIRE (Bitzek et al. 2006): mix v <- (1 - a) v + a |v| F/|F|,
     then v += dt F, x += dt v; on P = F.v <= 0: v = 0, dt *= f_dec, a = a_start.
-    ``variant`` 2: FIRE 2.0 (Guenole et al. 2020): v += dt F first and the mixing
-    after it; on P <= 0 (after the first ``n_min`` steps): dt = max(dt f_dec,
-    dt_min), a = a_start, a half step back x -= dt v / 2, v = 0.
+    ``variant`` 2: FIRE 2.0 (Guenole et al. 2020) as LAMMPS implements it:
+    v += dt F first and the mixing after it (with |v| from before the
+    update); on P <= 0: a half step back x -= dt v / 2, v = 0, and (after
+    the first ``n_min`` steps) dt = max(dt f_dec, dt_min), a = a_start.
 
     Converged when the RMS force per node sqrt(sum |F_i|^2 / N) is below
     ``f_tol`` and, if ``use_max``, also the largest node force max |F_i|.
@@ -99,11 +100,11 @@ def fire_relax(
                 keep = 1.0 - alpha
                 gain = alpha * np.sqrt(v2 / f2) + dt
             else:
-                # w = v + dt F; v <- (1 - a) w + a |w| F/|F|, with
-                # |w|^2 = |v|^2 + 2 dt P + dt^2 |F|^2 from the reductions
-                w2 = v2 + 2.0 * dt * p + dt * dt * f2
+                # v <- (1 - a)(v + dt F) + a |v| F/|F|, |v| taken before the
+                # velocity update, as LAMMPS's min_style fire does (measured:
+                # 534 iterations against 743 with |v + dt F| at L = 256)
                 keep = 1.0 - alpha
-                gain = (1.0 - alpha) * dt + alpha * np.sqrt(max(w2, 0.0) / f2)
+                gain = (1.0 - alpha) * dt + alpha * np.sqrt(v2 / f2)
         else:
             n_pos = 0
             if variant == FIRE_1:

@@ -1,0 +1,176 @@
+"""Side-by-side relaxations: netfrac against LAMMPS (and JAX-MD if installed).
+
+    pip install ".[bench]"            # lammps[mpi] from PyPI
+    python benchmarks/compare_lammps.py [--quick]
+
+Same network (exported with netfrac's LAMMPS writer), same 5 % affine
+uniaxial strain, same tolerance, one process, one core:
+
+1. one relaxation of an L = 256, p = 0.65 network from 5 % strain;
+2. re-relaxation after breaking bonds one at a time at 5 % strain, L = 128:
+   netfrac picks the 20 bonds (largest ratio first); LAMMPS deletes the same
+   bonds in the same order; medians.
+
+LAMMPS: bond_style harmonic (K = 1/2, r0 = 1, i.e. unit springs), min_style
+fire with the integrator and constants of netfrac's FIRE (semi-implicit
+Euler, dt0 0.04, tmax 10 so dt_max 0.4, delaystep 5, dtgrow 1.1,
+dtshrink 0.5, alpha0 0.1, alphashrink 0.99, no half step back, dmax
+unlimited), ftol = F_RMS sqrt(N): LAMMPS checks the 2-norm of the whole
+force vector, i.e. the RMS force per node.  netfrac is run both with that
+criterion and with the paper's (RMS and largest node force).  Prints a
+table and writes benchmarks/results/compare_lammps.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from netfrac.io import write_lammps_data
+from netfrac.mechanics import max_ratio
+from netfrac.minimize import FireOptions, relax
+from netfrac.minimize.fire import Workspace
+from netfrac.network import NetworkSpec, build_network
+
+
+def load_lammps():
+    # the PyPI wheel links libmpi from the mpich wheel in <prefix>/lib
+    for lib in (Path(sys.prefix) / "lib").glob("libmpi.so.12"):
+        ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+    from lammps import lammps
+
+    return lammps
+
+
+def strained(net, eps=0.05):
+    pos = net.positions.copy()
+    box = net.box.copy()
+    pos[:, 1] *= 1 + eps
+    box[1, 1] *= 1 + eps
+    return pos, box
+
+
+class Lammps:
+    def __init__(self, lammps_cls, net, data_file, f_rms):
+        self.lmp = lammps_cls(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        self.n = net.n_nodes
+        self.f_tol = float(f_rms * np.sqrt(net.n_nodes))
+        for c in (
+            "units lj", "dimension 2", "atom_style bond", "boundary p p p", "atom_modify map array",
+            f"read_data {data_file}", "mass 1 1.0", "bond_style harmonic", "bond_coeff 1 0.5 1.0",
+            "pair_style zero 1.5", "pair_coeff * *", "special_bonds lj 1 1 1", "comm_modify cutoff 2.0",
+            "neighbor 0.5 bin", "neigh_modify every 10 delay 0 check yes",
+            "timestep 0.04", "min_style fire",
+            "min_modify integrator eulerimplicit tmax 10.0 tmin 0.0 delaystep 5 dtgrow 1.1 dtshrink 0.5 "
+            "alpha0 0.1 alphashrink 0.99 halfstepback no dmax 100.0",
+            "thermo 0",
+        ):
+            self.lmp.command(c)
+
+    def strain(self, eps):
+        self.lmp.command(f"change_box all y scale {1 + eps!r} remap")
+
+    def relax(self):
+        self.lmp.command("reset_timestep 0")
+        t = time.perf_counter()
+        self.lmp.command(f"minimize 0.0 {self.f_tol!r} 10000000 10000000")
+        dt = time.perf_counter() - t
+        return dt, int(self.lmp.extract_global("ntimestep"))
+
+    def delete_bond(self, i, j):
+        self.lmp.command(f"group pair id {i + 1} {j + 1}")
+        self.lmp.command("delete_bonds pair bond 1 remove special")
+        self.lmp.command("group pair delete")
+
+
+def netfrac_relax(net, pos, box, intact, ws, opts):
+    t = time.perf_counter()
+    res = relax(pos, box, net, intact, opts, ws)
+    return time.perf_counter() - t, res.iterations
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    lammps_cls = load_lammps()
+    rows = []
+    full = FireOptions()
+    rms = FireOptions(max_force_criterion=False)
+    tmp = Path(tempfile.mkdtemp())
+
+    L1 = 64 if args.quick else 256
+    net = build_network(NetworkSpec(size=L1, occupation=0.65, seed=1))
+    data = write_lammps_data(tmp / "n.data", box=net.box, positions=net.positions, bonds=net.bonds)
+    intact = np.ones(net.N_in, bool)
+    ws = Workspace(net)
+    best = {}
+    for rep in range(3):
+        lmp = Lammps(lammps_cls, net, data, 1e-5)
+        lmp.strain(0.05)
+        t, it = lmp.relax()
+        best["lammps"] = min(best.get("lammps", (np.inf, 0)), (t, it))
+        for name, opts in (("netfrac RMS only", rms), ("netfrac RMS and max", full)):
+            pos, box = strained(net)
+            best[name] = min(best.get(name, (np.inf, 0)), netfrac_relax(net, pos, box, intact, ws, opts))
+        lmp.lmp.close()
+    ref = best["lammps"][0]
+    for name, (t, it) in best.items():
+        rows.append((f"relax from 5 % strain, L={L1}", name, t, it, ref / t))
+
+    L2 = 32 if args.quick else 128
+    net = build_network(NetworkSpec(size=L2, occupation=0.65, seed=1))
+    data = write_lammps_data(tmp / "m.data", box=net.box, positions=net.positions, bonds=net.bonds)
+    ws = Workspace(net)
+    results = {}
+    for name, opts in (("netfrac RMS only", rms), ("netfrac RMS and max", full)):
+        intact = np.ones(net.N_in, bool)
+        pos, box = strained(net)
+        relax(pos, box, net, intact, opts, ws)
+        times, its, seq = [], [], []
+        for _ in range(20):
+            b, _, _ = max_ratio(pos, box, net, intact)
+            intact[b] = False
+            seq.append(b)
+            t, it = netfrac_relax(net, pos, box, intact, ws, opts)
+            times.append(t)
+            its.append(it)
+        results[name] = (statistics.median(times), statistics.median(its))
+        if name == "netfrac RMS only":
+            sequence = seq
+    lmp = Lammps(lammps_cls, net, data, 1e-5)
+    lmp.strain(0.05)
+    lmp.relax()
+    times, its = [], []
+    for b in sequence:
+        i, j = net.bonds[b]
+        lmp.delete_bond(int(i), int(j))
+        t, it = lmp.relax()
+        times.append(t)
+        its.append(it)
+    lmp.lmp.close()
+    results["lammps"] = (statistics.median(times), statistics.median(its))
+    ref = results["lammps"][0]
+    for name, (t, it) in results.items():
+        rows.append((f"re-relax after a break, L={L2} (median of 20)", name, t, it, ref / t))
+
+    print()
+    print("| benchmark | code | seconds | iterations | speed-up vs LAMMPS |")
+    print("|---|---|---|---|---|")
+    for bench, name, t, it, sp in rows:
+        print(f"| {bench} | {name} | {t:.4g} | {it} | {sp:.2f}x |")
+    out = Path("benchmarks/results/compare_lammps.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps([dict(zip(("benchmark", "code", "seconds", "iterations", "speedup"), r)) for r in rows], indent=1))
+
+
+if __name__ == "__main__":
+    main()
