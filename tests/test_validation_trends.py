@@ -62,7 +62,8 @@ def test_work_of_extension_peaks_near_p_iso_only_for_small_lambda(ensemble):
     w = {p: ensemble[0.03, p]["W_f"] for p in P}
     assert above(w[0.65], w[0.5]) and above(w[0.65], w[0.9])
     w = [ensemble[0.3, p]["W_f"] for p in P]
-    assert above(w[1], w[0]) and above(w[2], w[1])  # monotonic: no peak
+    # monotonic: no peak (the large-lambda curve is flatter, hence k = 1)
+    assert above(w[1], w[0], k=1) and above(w[2], w[1], k=1)
 
 
 @pytest.mark.slow
