@@ -291,36 +291,54 @@ def show(run_file, as_json, curve, events):
 
 @main.command()
 @click.argument("run_file", type=click.Path(dir_okay=False))
-@click.option("--format", "fmt", type=click.Choice(["lammps-data"]), default="lammps-data", show_default=True)
-@click.option("--state", type=click.Choice(["initial", "final"]), default="initial", show_default=True)
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="[default: RUN_STATE.data]")
-def export(run_file, fmt, state, output):
-    """Write a network state as a LAMMPS data file (atom_style bond)."""
-    from ..io import write_lammps_data
+@click.option("--format", "fmt", type=click.Choice(["lammps-data", "gsd"]), default="lammps-data", show_default=True,
+              help="lammps-data: LAMMPS data file (atom_style bond); gsd: HOOMD GSD for OVITO and freud.")
+@click.option("--state", type=click.Choice(["initial", "final", "peak"]), default="initial", show_default=True,
+              help="peak: rebuilt at (eps_p, N_p) and relaxed once (see netfrac.analysis.states).")
+@click.option("--precision", type=click.Choice(["single", "double"]), default="single", show_default=True,
+              help="GSD position precision.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="[default: RUN_STATE.data or RUN_STATE.gsd]")
+def export(run_file, fmt, state, precision, output):
+    """Write a network state as a LAMMPS data file (atom_style bond; the
+    intact bonds) or as a GSD frame (every bond, typed intact or broken,
+    with per-bond strain, ratio and tension)."""
+    from ..analysis.states import break_order, network_state
 
     result = _load(run_file)
     net = result.network
-    if state == "initial":
-        box, pos, bonds = net.box, net.positions, net.bonds
+    st = network_state(result, state)
+    suffix = ".gsd" if fmt == "gsd" else ".data"
+    out = Path(output) if output else Path(run_file).with_name(f"{Path(run_file).stem}_{state}{suffix}")
+    if not out.parent.exists():
+        raise _Exit2(f"--output: folder {out.parent} does not exist")
+    if fmt == "gsd":
+        from ..io.gsd import write_gsd
+
+        write_gsd(out, net, [st], precision=precision, bond_data={"break_order": break_order(result)})
     else:
-        box, pos, bonds = result.final_box, result.final_positions, net.bonds[result.final_intact]
-    out = Path(output) if output else Path(run_file).with_name(f"{Path(run_file).stem}_{state}.data")
-    write_lammps_data(out, box=box, positions=pos, bonds=bonds,
-                      title=f"netfrac {state} state of {Path(run_file).name} (strain "
-                            f"{0.0 if state == 'initial' else result.final_strain:.6g})")
+        from ..io import write_lammps_data
+
+        write_lammps_data(out, box=st.box, positions=st.positions, bonds=net.bonds[st.intact],
+                          title=f"netfrac {state} state of {Path(run_file).name} (strain {st.strain:.6g})")
     click.echo(f"wrote {out}")
 
 
 @main.command()
 @click.argument("run_file", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Stem of the PNG files [default: RUN].")
-def plot(run_file, output):
-    """Write the stress-strain curve and the network picture as PNG."""
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Stem of the picture files [default: RUN].")
+@click.option("--state", type=click.Choice(["initial", "final", "peak"]), default="final", show_default=True,
+              help="State of the network picture.")
+@click.option("--format", "formats", type=click.Choice(["png", "pdf", "svg"]), multiple=True,
+              help="Picture format (repeatable) [default: png].")
+def plot(run_file, output, state, formats):
+    """Write the stress-strain curve, the network (line width by stretch)
+    and the post-mortem map of broken bonds (coloured by break order)."""
     from ..analysis.plots import save_run_pictures
 
     result = _load(run_file)
     stem = Path(output) if output else Path(run_file).with_suffix("")
-    for p in save_run_pictures(result, stem):
+    for p in save_run_pictures(result, stem, formats=formats or ("png",), state=state, postmortem=True):
         click.echo(f"wrote {p}")
 
 
@@ -416,6 +434,31 @@ def campaign_collect(directory, output):
     if not (Path(directory) / "runs").is_dir():
         raise _Exit2(f"{directory}: not a campaign folder (no runs/)")
     click.echo(f"wrote {collect(directory, output)}")
+
+
+@main.command()
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.option("-o", "--output", type=click.Path(file_okay=False), default=None, help="[default: DIRECTORY/report]")
+@click.option("--format", "formats", type=click.Choice(["png", "pdf", "svg"]), multiple=True,
+              help="Figure format (repeatable; the first is shown in index.html) [default: png and pdf].")
+@click.option("--bootstrap", "n_bootstrap", type=int, default=200, show_default=True,
+              help="Bootstrap replicates for the d_f and L* intervals (0: none).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@click.option("--no-run-pictures", is_flag=True, help="Skip the pictures that read run files (faster).")
+def report(directory, output, formats, n_bootstrap, seed, no_run_pictures):
+    """Write every figure a campaign's data supports, with the fits, and an index.html."""
+    from ..analysis.report import write_report
+
+    if not (Path(directory) / "runs").is_dir():
+        raise _Exit2(f"{directory}: not a campaign folder (no runs/)")
+    if n_bootstrap < 0:
+        raise _Exit2("--bootstrap: must be >= 0")
+    rep = write_report(directory, output=output, formats=formats or ("png", "pdf"), n_bootstrap=n_bootstrap,
+                       seed=seed, run_pictures=not no_run_pictures)
+    click.echo(f"{len(rep.figures)} figures in {rep.directory}")
+    for title, reason in rep.skipped.items():
+        click.echo(f"  not drawn: {title}: {reason}")
+    click.echo(f"wrote {rep.index}")
 
 
 if __name__ == "__main__":  # pragma: no cover

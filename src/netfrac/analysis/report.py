@@ -1,0 +1,581 @@
+"""``netfrac report``: every figure a campaign's data supports, the fits
+behind them, and an index.html that shows both.
+
+:func:`analyse` turns the campaign table into the SPEC §7 analyses, one
+entry per parameter set without L (a "size series"): d_f both ways,
+sigma_c(L) by three forms with the preferred one, eps_p(L) with offset, the
+extremum L* of Delta sigma_max(L), and the collapse of Delta sigma_max(L)
+curves that differ only in lambda.  :func:`write_report` draws the SPEC §8
+figures from it and from the run files, and writes
+
+    index.html      the figures, tables of the fitted numbers, and what
+                    could not be drawn and why
+    fits.json       every fitted number (parameters, errors, chi^2, AIC)
+    ensemble.csv    mean, std, sem and count of every observable per set
+    *.png, *.pdf    the figures
+
+index.html links only files that exist.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .ensemble import (THRESHOLD_COLUMNS, EnsembleStats, Series, bootstrap, describe, ensemble_stats,
+                       mean_threshold, read_table, varying)
+from .scaling import Curve, FitError, collapse, extremum, fit_power_offset, fit_strength, fractal_dimension
+
+#: Observables drawn against p (the paper's Fig. 1 and S2).
+AGAINST_P = ("n_f", "hidden_length", "W_f", "sigma_c", "eps_p", "delta_sigma_max")
+
+
+@dataclass
+class SetAnalysis:
+    """The scaling analyses of one size series (a parameter set without L).
+
+    Each analysis is its result, or ``None`` with the reason in ``reasons``.
+    """
+
+    index: int
+    params: dict
+    label: str
+    sizes: np.ndarray
+    d_f_L: object = None
+    d_f_N_in: object = None
+    d_f_L_bootstrap: object = None
+    d_f_N_in_bootstrap: object = None
+    strength: object = None
+    eps_p: object = None
+    extremum: object = None
+    reasons: dict = field(default_factory=dict)
+
+
+@dataclass
+class CampaignAnalysis:
+    """:func:`analyse`'s result: the ensemble statistics, one
+    :class:`SetAnalysis` per size series, the collapses (each a dict with
+    the group's parameters, its :class:`~netfrac.analysis.scaling.Collapse`
+    and the mean lambda of each curve) and the reasons a collapse could not
+    be made."""
+
+    stats: EnsembleStats
+    sets: list
+    collapses: list
+    collapse_reasons: list
+
+
+def _series_by_key(stats: EnsembleStats, observable: str) -> dict:
+    return {tuple(str(v) for v in s.params.values()): s for s in stats.series(observable, along="L")}
+
+
+def _d_f_bootstrap(stats, series_N_f: Series, *, against, n_bootstrap, seed):
+    """Bootstrap of d_f over configurations: the runs at each L are redrawn
+    (N_f and N_in of one run stay paired) and the weighted fit repeated."""
+    t = stats.table
+    rows = [stats.rows[g][np.isfinite(t["N_f"][stats.rows[g]])] for g in series_N_f.groups]
+    L = series_N_f.x
+
+    def stat(draw):
+        nf = [t["N_f"][r] for r in draw]
+        means = np.array([v.mean() for v in nf])
+        sem = np.array([v.std(ddof=1) / math.sqrt(v.size) if v.size > 1 else math.nan for v in nf])
+        sigma = sem if np.all(np.isfinite(sem)) and np.all(sem > 0) else None
+        x = L if against == "L" else np.array([t["N_in"][r].mean() for r in draw])
+        return fractal_dimension(x, means, sigma=sigma, against=against).d_f
+
+    return bootstrap([r.astype(np.float64) for r in rows], lambda d: stat([x.astype(np.int64) for x in d]),
+                     n_resamples=n_bootstrap, seed=seed)
+
+
+def analyse(source, *, n_bootstrap: int = 200, n_bootstrap_collapse: int = 30, seed: int = 0,
+            statuses: Sequence[str] = ("completed",)) -> CampaignAnalysis:
+    """The SPEC §7 analyses of a campaign table (see the module docstring).
+
+    ``n_bootstrap`` replicates give bootstrap intervals of d_f and L*
+    (configurations redrawn per L, ``seed`` fixing the Generator);
+    ``n_bootstrap_collapse`` those of the collapse factors.
+    """
+    stats = source if isinstance(source, EnsembleStats) else ensemble_stats(read_table(source), statuses=statuses)
+    n_f = _series_by_key(stats, "N_f")
+    n_in = _series_by_key(stats, "N_in")
+    sig = _series_by_key(stats, "sigma_c")
+    eps = _series_by_key(stats, "eps_p")
+    dsm = _series_by_key(stats, "delta_sigma_max")
+    keys = sorted(set(n_f) | set(sig) | set(eps) | set(dsm))
+    firsts = [n_f.get(key) or sig.get(key) or eps.get(key) or dsm.get(key) for key in keys]
+    # name each set by what distinguishes it from the others
+    vary = varying([f.params for f in firsts])
+    sets = []
+    for k, (key, first) in enumerate(zip(keys, firsts)):
+        label = describe(first.params, only=vary) if vary else describe(first.params)
+        a = SetAnalysis(index=k, params=first.params, label=label, sizes=first.x)
+        s = n_f.get(key)
+        if s is None or len(s) < 2:
+            a.reasons["d_f"] = "only one L with N_f" if s is not None else "no run reached failure"
+        else:
+            sigma = s.weights()
+            try:
+                a.d_f_L = fractal_dimension(s.x, s.mean, sigma=sigma, against="L")
+                if n_bootstrap:
+                    a.d_f_L_bootstrap = _d_f_bootstrap(stats, s, against="L", n_bootstrap=n_bootstrap, seed=seed)
+            except FitError as exc:
+                a.reasons["d_f"] = str(exc)
+            m = n_in.get(key)
+            try:
+                if m is None or not np.array_equal(m.x, s.x):
+                    raise FitError("N_in missing for some L")
+                a.d_f_N_in = fractal_dimension(m.mean, s.mean, sigma=sigma, against="N_in")
+                if n_bootstrap:
+                    a.d_f_N_in_bootstrap = _d_f_bootstrap(stats, s, against="N_in", n_bootstrap=n_bootstrap,
+                                                          seed=seed)
+            except FitError as exc:
+                a.reasons["d_f_N_in"] = str(exc)
+        s = sig.get(key)
+        if s is None or len(s) < 2:
+            a.reasons["strength"] = "only one L"
+        else:
+            try:
+                a.strength = fit_strength(s.x, s.mean, sigma=s.weights())
+            except FitError as exc:
+                a.reasons["strength"] = str(exc)
+        s = eps.get(key)
+        try:
+            if s is None or len(s) < 4:
+                raise FitError(f"eps_inf + A L^-beta needs four sizes (got {0 if s is None else len(s)})")
+            a.eps_p = fit_power_offset(s.x, s.mean, sigma=s.weights(), offset_name="eps_inf")
+        except FitError as exc:
+            a.reasons["eps_p"] = str(exc)
+        s = dsm.get(key)
+        try:
+            if s is None or len(s) < 3:
+                raise FitError(f"L* needs three sizes (got {0 if s is None else len(s)})")
+            a.extremum = extremum(s.x, s.mean, sigma=s.weights(), samples=s.samples, n_bootstrap=n_bootstrap,
+                                  seed=seed)
+        except FitError as exc:
+            a.reasons["L_star"] = str(exc)
+        sets.append(a)
+
+    collapses, reasons = [], []
+    from .figures import series_groups
+
+    groups = series_groups(stats.series("delta_sigma_max", along="L"), "lambda")
+    if not groups:
+        reasons.append("no two Δσ_max(L) curves that differ only in λ")
+    for group in groups:
+        group = [s for s in group if len(s) >= 3 and np.all(s.mean > 0)]
+        group.sort(key=lambda s: mean_threshold(s.params))
+        if len(group) < 2:
+            reasons.append("fewer than two Δσ_max(L) curves with three sizes in a group differing in λ")
+            continue
+        weights = [s.weights() for s in group]
+        use_w = all(w is not None for w in weights)
+        curves = [Curve(s.x, s.mean, w if use_w else None, describe(s.params, only=["lambda"]))
+                  for s, w in zip(group, weights)]
+        fixed = {c: v for c, v in group[0].params.items() if c not in THRESHOLD_COLUMNS}
+        try:
+            col = collapse(curves, n_bootstrap=n_bootstrap_collapse, seed=seed)
+        except FitError as exc:
+            reasons.append(f"{describe(fixed, only=[c for c in vary if c not in THRESHOLD_COLUMNS])}: {exc}")
+            continue
+        collapses.append({"params": fixed, "collapse": col,
+                          "label": describe(fixed, only=[c for c in vary if c not in THRESHOLD_COLUMNS]) or "all",
+                          "lambda": [mean_threshold(s.params) for s in group]})
+    return CampaignAnalysis(stats=stats, sets=sets, collapses=collapses, collapse_reasons=reasons)
+
+
+# ---------------------------------------------------------------- the report
+
+
+@dataclass
+class Report:
+    """What :func:`write_report` wrote: the figures (title -> files), what
+    it could not draw (title -> reason), and the paths of index.html,
+    fits.json and ensemble.csv."""
+
+    directory: Path
+    figures: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)
+    index: Path | None = None
+    fits: Path | None = None
+    ensemble: Path | None = None
+
+
+def _needs_collect(directory: Path) -> bool:
+    table = directory / "runs.parquet"
+    if not table.is_file():
+        return True
+    newest = max((p.stat().st_mtime for sub in ("runs", "failures") for p in (directory / sub).glob("*")
+                  if not p.name.startswith(".") and p.suffix in (".h5", ".json")), default=0.0)
+    return newest > table.stat().st_mtime
+
+
+def _why_no_series(stats: EnsembleStats, observable: str) -> str:
+    if not stats.series(observable, along="L"):
+        return f"no run that reached failure has {observable}"
+    return "only one L"
+
+
+def _groups_of(stats: EnsembleStats, params: dict) -> list[int]:
+    """The sets of ``stats`` (one per L) whose other parameters are ``params``."""
+    return [g for g in range(len(stats))
+            if all(str(stats.params(g)[c]) == str(v) for c, v in params.items())]
+
+
+def _run_path(directory: Path, run_id: str) -> Path:
+    return directory / "runs" / f"{run_id}.h5"
+
+
+def _fmt(v, err=None, digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    s = f"{v:.{digits}g}"
+    if err is not None and math.isfinite(err):
+        s += f" ± {err:.2g}"
+    return s
+
+
+def _table(headers, rows) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", "pdf"), n_bootstrap: int = 200,
+                 n_bootstrap_collapse: int = 30, seed: int = 0, run_pictures: bool = True) -> Report:
+    """Write the report of the campaign in ``campaign_dir`` to ``output``
+    (default ``campaign_dir/report``): collects the table first if it is
+    missing or older than a run file, then draws every figure the data
+    supports in each of ``formats`` (the first one is shown in index.html,
+    the others linked).  ``run_pictures``: also the pictures of single runs
+    (stress-strain curves for several L, the network at the peak, the
+    post-mortem map) and the avalanche size distributions, which read run
+    files."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from ..campaign import collect
+    from . import figures as fg
+    from .plots import plot_network, plot_postmortem, plot_stress_strain_runs
+
+    directory = Path(campaign_dir)
+    if not (directory / "runs").is_dir():
+        raise FileNotFoundError(f"{directory}: not a campaign folder (no runs/)")
+    table_path = collect(directory) if _needs_collect(directory) else directory / "runs.parquet"
+    out = Path(output) if output is not None else directory / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    report = Report(directory=out)
+    table = read_table(table_path)
+    n_total = len(table.get("id", []))
+    statuses = {}
+    for st in table.get("status", []):
+        statuses[st] = statuses.get(st, 0) + 1
+    analysis = analyse(table, n_bootstrap=n_bootstrap, n_bootstrap_collapse=n_bootstrap_collapse, seed=seed)
+    stats = analysis.stats
+    if statuses.get("completed", 0) == 0:
+        report.skipped["every figure of the ensemble"] = (
+            "no run reached failure (" + ", ".join(f"{k}: {v}" for k, v in sorted(statuses.items())) + ")")
+    formats = [f.lstrip(".") for f in formats]
+
+    def emit(name: str, title: str, make):
+        """Draw one figure and save it in every format, or record why not."""
+        import matplotlib.pyplot as plt
+
+        from .._files import atomic_path
+
+        try:
+            fig = make()
+        except fg.NotDrawable as exc:
+            report.skipped[title] = str(exc)
+            return
+        files = []
+        try:
+            for fmt in formats:
+                path = out / f"{name}.{fmt}"
+                with atomic_path(path) as tmp:
+                    fig.savefig(tmp, dpi=150)
+                files.append(path)
+        finally:
+            plt.close(fig)
+        report.figures[title] = files
+
+    # observables against p
+    for obs in AGAINST_P:
+        emit(f"vs_p_{obs}", f"{obs} against p", lambda obs=obs: fg.plot_against_p(stats, obs))
+    # d_f against p and lambda
+    est_N_in = [(a.params, a.d_f_N_in) for a in analysis.sets if a.d_f_N_in is not None]
+    est_L = [(a.params, a.d_f_L) for a in analysis.sets if a.d_f_L is not None]
+    est = est_N_in or est_L
+    emit("d_f_vs_p", "d_f against p", lambda: fg.plot_fractal_dimension(est, against="p"))
+    emit("d_f_vs_lambda", "d_f against λ", lambda: fg.plot_fractal_dimension(est, against="lambda"))
+
+    # size scaling, all sets overlaid
+    def scaling(observable, fit_of, extremum_of=None, **kw):
+        series = stats.series(observable, along="L", min_points=2)
+        if not series:
+            raise fg.NotDrawable(_why_no_series(stats, observable))
+        by_key = {tuple(str(v) for v in a.params.values()): a for a in analysis.sets}
+        fits, ext = [], []
+        for s in series:
+            a = by_key.get(tuple(str(v) for v in s.params.values()))
+            f = fit_of(a) if a is not None else None
+            fits.append(f)
+            ext.append(extremum_of(a) if (a is not None and extremum_of) else None)
+        return fg.plot_scaling(series, fits=fits, extrema=ext if extremum_of else None, **kw)
+
+    emit("scaling_N_f", "N_f against L",
+         lambda: scaling("N_f", lambda a: {"d_f": a.d_f_L.fit} if a.d_f_L else None))
+
+    def n_f_vs_n_in():
+        series = stats.series("N_f", along="L", min_points=2)
+        if not series:
+            raise fg.NotDrawable(_why_no_series(stats, "N_f"))
+        n_in = _series_by_key(stats, "N_in")
+        by_key = {tuple(str(v) for v in a.params.values()): a for a in analysis.sets}
+        xs, fits = [], []
+        for s in series:
+            key = tuple(str(v) for v in s.params.values())
+            xs.append(n_in[key].mean)
+            a = by_key.get(key)
+            fits.append({"d_f": a.d_f_N_in.fit} if a is not None and a.d_f_N_in else None)
+        from . import labels as lab
+
+        return fg.plot_scaling(series, fits=fits, x=xs, xlabel=lab.axis_label("N_in"))
+
+    emit("scaling_N_f_N_in", "N_f against N_in", n_f_vs_n_in)
+    emit("scaling_eps_p", "ε_p against L",
+         lambda: scaling("eps_p", lambda a: {"eps_p": a.eps_p} if a.eps_p else None, logy=False))
+    emit("scaling_delta_sigma_max", "Δσ_max against L",
+         lambda: scaling("delta_sigma_max", lambda a: None, extremum_of=lambda a: a.extremum))
+    emit("scaling_sigma_c", "σ_c against L",
+         lambda: scaling("sigma_c", lambda a: (a.strength.fits if a.strength else None)))
+    for a in analysis.sets:
+        s = _series_by_key(stats, "sigma_c").get(tuple(str(v) for v in a.params.values()))
+        title = f"σ_c(L) three forms: {a.label}"
+        if a.strength is None or s is None:
+            report.skipped[title] = a.reasons.get("strength", "no σ_c")
+            continue
+        emit(f"strength_set{a.index:02d}", title, lambda s=s, a=a: fg.plot_strength_fits(s, a.strength, title=a.label))
+
+    # N_f against L for several F_RMS
+    frms = fg.series_groups(stats.series("N_f", along="L", min_points=2), "f_rms")
+    if not frms:
+        report.skipped["N_f against L for several F_RMS"] = (
+            "only one F_RMS" if len(set(np.asarray(stats.keys.get("f_rms", []), dtype=float))) <= 1
+            else "no two N_f(L) series that differ only in F_RMS")
+    for k, group in enumerate(frms):
+        def make(group=group):
+            fits = []
+            for s in group:
+                try:
+                    fits.append({"d_f": fractal_dimension(s.x, s.mean, sigma=s.weights()).fit})
+                except FitError:
+                    fits.append(None)
+            fixed = {c: v for c, v in group[0].params.items() if c != "f_rms"}
+            return fg.plot_scaling(group, fits=fits, title=describe(fixed))
+        emit(f"N_f_frms_{k:02d}", f"N_f against L for several F_RMS ({k + 1})", make)
+
+    # collapses
+    for reason in analysis.collapse_reasons:
+        report.skipped.setdefault("Δσ_max collapse", reason)
+    for k, c in enumerate(analysis.collapses):
+        emit(f"collapse_{k:02d}", f"Δσ_max collapse: {c['label']}",
+             lambda c=c: fg.plot_collapse(c["collapse"], parameter=c["lambda"]))
+
+    # pictures of single runs and avalanche statistics
+    if run_pictures and "id" in table:
+        from ..io import read_run
+        from .avalanches import run_avalanches, size_distribution
+
+        for a in analysis.sets:
+            rows = {float(stats.keys["L"][g]): stats.rows[g] for g in _groups_of(stats, a.params)}
+            if not rows:
+                continue
+            first = {L: table["id"][r[np.argmin(table["configuration"][r])]] for L, r in rows.items() if r.size}
+            results = {L: read_run(_run_path(directory, rid)) for L, rid in sorted(first.items())
+                       if _run_path(directory, rid).is_file()}
+            if not results:
+                report.skipped[f"single runs: {a.label}"] = "no run file"
+                continue
+            runs = [results[L] for L in sorted(results)]
+            if len(runs) >= 2:
+                emit(f"stress_strain_set{a.index:02d}", f"stress-strain curves for several L: {a.label}",
+                     lambda runs=runs, a=a: plot_stress_strain_runs(runs, title=a.label))
+            else:
+                report.skipped[f"stress-strain curves for several L: {a.label}"] = "only one L"
+            big = runs[-1]
+            emit(f"network_peak_set{a.index:02d}", f"network at the peak (L = {big.network.size}): {a.label}",
+                 lambda big=big: plot_network(big, state="peak"))
+            emit(f"postmortem_set{a.index:02d}", f"post-mortem map (L = {big.network.size}): {a.label}",
+                 lambda big=big: plot_postmortem(big))
+            dists = {}
+            for L, r in sorted(rows.items()):
+                sizes = []
+                for rid in table["id"][r]:
+                    path = _run_path(directory, rid)
+                    if path.is_file():
+                        sizes.append(run_avalanches(read_run(path), include_failure=False))
+                sizes = np.concatenate(sizes) if sizes else np.zeros(0, np.int64)
+                if sizes.size:
+                    dists[f"L = {L:g}"] = size_distribution(sizes)
+            emit(f"avalanches_set{a.index:02d}", f"avalanche sizes: {a.label}",
+                 lambda dists=dists, a=a: fg.plot_avalanche_sizes(
+                     dists, title=f"{a.label}; precursor avalanches (the failure avalanche left out)"))
+
+    # numbers: fits.json and ensemble.csv
+    fits = {"sets": [], "collapses": []}
+    for a in analysis.sets:
+        entry = {"params": a.params, "label": a.label, "sizes": a.sizes, "reasons": a.reasons}
+        for name in ("d_f_L", "d_f_N_in", "strength", "eps_p", "extremum"):
+            v = getattr(a, name)
+            entry[name] = v.to_dict() if v is not None else None
+        for name in ("d_f_L_bootstrap", "d_f_N_in_bootstrap"):
+            b = getattr(a, name)
+            entry[name] = None if b is None else {"std": float(b.std[0]), "low": float(b.low[0]),
+                                                  "high": float(b.high[0]), "confidence": b.confidence,
+                                                  "n_failed": b.n_failed}
+        fits["sets"].append(entry)
+    for c in analysis.collapses:
+        fits["collapses"].append({"params": c["params"], "lambda": c["lambda"], **c["collapse"].to_dict()})
+    fits["collapse_reasons"] = analysis.collapse_reasons
+    report.fits = out / "fits.json"
+    from .._files import atomic_path
+
+    with atomic_path(report.fits) as tmp:
+        tmp.write_text(json.dumps(_jsonable(fits), indent=1))
+    import pyarrow.csv as pacsv
+
+    report.ensemble = out / "ensemble.csv"
+    with atomic_path(report.ensemble) as tmp:
+        pacsv.write_csv(stats.to_arrow(), tmp)
+
+    report.index = out / "index.html"
+    with atomic_path(report.index) as tmp:
+        tmp.write_text(_html(directory, report, analysis, n_total, statuses))
+    return report
+
+
+def _html(directory: Path, report: Report, analysis: CampaignAnalysis, n_total: int, statuses: dict) -> str:
+    def link(path: Path, text: str) -> str:
+        # only files that exist get a link
+        if not path.is_file():
+            return html.escape(text)
+        return f'<a href="{html.escape(path.name)}">{html.escape(text)}</a>'
+
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        f"<title>netfrac report: {html.escape(directory.name)}</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+        "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;padding:2px 6px;"
+        "font-size:0.85em}figure{display:inline-block;margin:0.5em;vertical-align:top}"
+        "img{max-width:520px}figcaption{font-size:0.85em;max-width:520px}</style></head><body>",
+        f"<h1>netfrac report: {html.escape(str(directory))}</h1>",
+        f"<p>{n_total} runs: " + ", ".join(f"{html.escape(k)} {v}" for k, v in sorted(statuses.items())) +
+        ". Statistics over runs that reached failure (status completed); error bars are the standard deviation "
+        "over configurations in plots against p and the standard error of the mean in size scaling. "
+        f"Numbers: {link(report.fits, 'fits.json')}, {link(report.ensemble, 'ensemble.csv')}.</p>",
+    ]
+    a_sets = analysis.sets
+    rows = []
+    for a in a_sets:
+        def d(fd, boot):
+            if fd is None:
+                return "–"
+            s = _fmt(fd.d_f, fd.error, 3)
+            if boot is not None and math.isfinite(boot.std[0]):
+                s += f" (bootstrap 68%: {boot.low[0]:.3g}–{boot.high[0]:.3g})"
+            return s
+        rows.append([a.label, ", ".join(f"{x:g}" for x in a.sizes), d(a.d_f_L, a.d_f_L_bootstrap),
+                     d(a.d_f_N_in, a.d_f_N_in_bootstrap), a.reasons.get("d_f", a.reasons.get("d_f_N_in", ""))])
+    parts += ["<h2>Damage fractal dimension</h2>",
+              _table(["parameter set", "L", "d_f (N_f ~ L^d_f)", "d_f (N_f ~ N_in^(d_f/2))", "note"], rows)]
+    rows = []
+    for a in a_sets:
+        if a.strength is None:
+            rows.append([a.label, "–", "–", "–", "–", a.reasons.get("strength", "")])
+            continue
+        c = a.strength
+        for name, f in c.fits.items():
+            params = ", ".join(f"{n} = {_fmt(v, e, 4)}" for n, v, e in zip(f.names, f.values, f.errors))
+            rows.append([a.label, f.formula, params, _fmt(f.reduced_chi2, None, 3), f"{c.delta[name]:.3g}",
+                         "preferred" if name == c.preferred else ""])
+        for name, why in c.skipped.items():
+            rows.append([a.label, {"power_offset": "σ_inf + A L^-β", "log": "A / ln L",
+                                   "dlb": "A / sqrt(ln L^2)"}.get(name, name), "–", "–", "–", why])
+    parts += ["<h2>Network strength σ_c(L)</h2>",
+              "<p>Forms: A / ln L, A / sqrt(ln L²) (Duxbury-Leath-Beale), σ_inf + A L^-β; "
+              "ΔAIC to the preferred form (AIC = χ² + 2k for weighted fits).</p>",
+              _table(["parameter set", "form", "parameters", "χ²/dof", "ΔAIC", ""], rows)]
+    rows = []
+    for a in a_sets:
+        f = a.eps_p
+        rows.append([a.label, _fmt(f["eps_inf"], f.error("eps_inf")) if f else "–",
+                     _fmt(f["A"], f.error("A")) if f else "–", _fmt(f["beta"], f.error("beta")) if f else "–",
+                     _fmt(f.reduced_chi2, None, 3) if f else "–", a.reasons.get("eps_p", "")])
+    parts += ["<h2>Peak strain ε_p(L) = ε_inf + A L^-β</h2>",
+              _table(["parameter set", "ε_inf", "A", "β", "χ²/dof", "note"], rows)]
+    rows = []
+    for a in a_sets:
+        e = a.extremum
+        if e is None:
+            rows.append([a.label, "–", "–", "–", a.reasons.get("L_star", "")])
+            continue
+        boot = ""
+        if e.bootstrap is not None and math.isfinite(e.bootstrap.std[0]):
+            boot = f"{math.exp(e.bootstrap.low[0]):.3g}–{math.exp(e.bootstrap.high[0]):.3g}"
+        rows.append([a.label, e.kind, f"{e.L_star:.4g} [{e.low:.3g}, {e.high:.3g}]", boot, ""])
+    parts += ["<h2>Extremum L* of Δσ_max(L)</h2>",
+              _table(["parameter set", "kind", "L* [±1 s.e. in ln L]", "bootstrap 68%", "note"], rows)]
+    rows = []
+    for c in analysis.collapses:
+        col = c["collapse"]
+        for lab_, a_, ae, b_, be in zip(col.labels, col.alpha, col.alpha_error, col.beta, col.beta_error):
+            rows.append([c["label"], lab_, _fmt(a_, ae), _fmt(b_, be), _fmt(col.spread, None, 3)])
+    for reason in analysis.collapse_reasons:
+        rows.append(["–", "–", "–", "–", reason])
+    parts += ["<h2>Collapse of Δσ_max(L): L → αL, Δσ_max → βΔσ_max</h2>",
+              _table(["group", "curve", "α", "β", "spread"], rows)]
+
+    parts.append("<h2>Figures</h2>")
+    for title, files in report.figures.items():
+        shown = [f for f in files if f.is_file()]
+        if not shown:
+            report.skipped[title] = "the figure file was not written"
+            continue
+        img = next((f for f in shown if f.suffix.lower() in (".png", ".svg", ".jpg")), None)
+        body = f'<img src="{html.escape(img.name)}" alt="{html.escape(title)}">' if img else ""
+        others = " ".join(link(f, f.suffix.lstrip(".").upper()) for f in shown)
+        parts.append(f"<figure>{body}<figcaption>{html.escape(title)} ({others})</figcaption></figure>")
+    rows = [[t, r] for t, r in report.skipped.items()]
+    parts += ["<h2>Not drawn</h2>", _table(["figure", "why"], rows) if rows else "<p>Everything was drawn.</p>"]
+    stats = analysis.stats
+    rows = []
+    for g in range(len(stats)):
+        p = stats.params(g)
+        rows.append([describe(p), int(stats.n_runs[g]), int(stats.count["sigma_c"][g]) if "sigma_c" in stats.count else 0]
+                    + [_fmt(stats.mean[o][g], stats.sem[o][g]) for o in ("sigma_c", "eps_p", "delta_sigma_max", "N_f",
+                                                                          "n_f", "W_f") if o in stats.mean])
+    parts += ["<h2>Ensemble statistics (mean ± standard error)</h2>",
+              _table(["parameter set", "runs", "completed", "σ_c", "ε_p", "Δσ_max", "N_f", "n_f", "W_f"], rows),
+              "</body></html>"]
+    return "\n".join(parts)
