@@ -185,3 +185,16 @@ def test_dask_local_cluster_gives_the_same_table_as_the_process_pool(tmp_path):
                 continue
             same = ra[k] == rb[k] or (ra[k] != ra[k] and rb[k] != rb[k])  # nan == nan here
             assert same, (k, ra[k], rb[k])
+
+
+def test_weibull_thresholds_in_a_campaign(tmp_path):
+    text = SPEC.replace("threshold = [0.03, 0.1]", "threshold_weibull = [[3.0, 0.05], [6.0, 0.05]]").replace(
+        "size = [8, 16]", "size = [8]")
+    spec = spec_in(tmp_path, text)
+    tasks = plan(spec)
+    assert {t.spec.threshold.shape for t in tasks} == {3.0, 6.0}
+    run_campaign(spec, workers=0, progress=False)
+    rows = table(spec.output)
+    assert {(r["threshold_kind"], r["weibull_shape"]) for r in rows} == {("weibull", 3.0), ("weibull", 6.0)}
+    with pytest.raises(CampaignSpecError, match="grid.threshold_weibull"):
+        parse_spec(SPEC.replace("threshold = [0.03, 0.1]", "threshold_weibull = [[0.0, 0.1]]"))

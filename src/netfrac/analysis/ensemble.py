@@ -29,9 +29,9 @@ from ..observables import OBSERVABLE_NAMES
 
 #: Columns of the campaign table that define a parameter set (all but the seed).
 PARAMETER_COLUMNS = ("lattice", "L", "p", "dilution", "boundary", "loading", "threshold_kind",
-                     "lambda", "lambda_min", "lambda_max", "f_rms")
+                     "lambda", "lambda_min", "lambda_max", "weibull_shape", "weibull_scale", "f_rms")
 #: The columns that together describe the threshold distribution.
-THRESHOLD_COLUMNS = ("threshold_kind", "lambda", "lambda_min", "lambda_max")
+THRESHOLD_COLUMNS = ("threshold_kind", "lambda", "lambda_min", "lambda_max", "weibull_shape", "weibull_scale")
 
 Table = dict  # column name -> 1-D NumPy array, all of one length
 
@@ -69,6 +69,9 @@ def read_table(source) -> Table:
             out[name] = np.array([math.nan if v is None else v for v in col], dtype=np.float64)
         else:
             out[name] = np.array(["" if v is None else str(v) for v in col], dtype=object)
+    n = tab.num_rows
+    for name in ("weibull_shape", "weibull_scale"):  # tables written before Weibull thresholds
+        out.setdefault(name, np.full(n, math.nan))
     return out
 
 
@@ -376,6 +379,8 @@ def threshold_label(params: dict) -> str:
         return f"λ = {params['lambda']:g}"
     if kind == "uniform":
         return f"λ ∈ [{params['lambda_min']:g}, {params['lambda_max']:g}]"
+    if kind == "weibull":
+        return f"λ ~ Weibull(k = {params['weibull_shape']:g}, scale {params['weibull_scale']:g})"
     return f"λ: {kind}"
 
 
@@ -386,6 +391,8 @@ def mean_threshold(params: dict) -> float:
         return float(params["lambda"])
     if kind == "uniform":
         return 0.5 * (float(params["lambda_min"]) + float(params["lambda_max"]))
+    if kind == "weibull":
+        return float(params["weibull_scale"]) * math.gamma(1.0 + 1.0 / float(params["weibull_shape"]))
     return math.nan
 
 

@@ -175,6 +175,7 @@ def _flat_row(summary: dict) -> dict:
         "boundary": net.get("boundary", "periodic"), "loading": prot.get("loading", "uniaxial"),
         "threshold_kind": thr["kind"], "lambda": thr.get("value", float("nan")),
         "lambda_min": thr.get("minimum", float("nan")), "lambda_max": thr.get("maximum", float("nan")),
+        "weibull_shape": thr.get("shape", float("nan")), "weibull_scale": thr.get("scale", float("nan")),
         "f_rms": prot["fire"]["f_rms"], "seed": net["seed"],
         "configuration": p.get("campaign", {}).get("configuration", -1),
         "status": summary["status"], "reason": summary["reason"],

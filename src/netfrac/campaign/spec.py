@@ -14,6 +14,7 @@ Example::
     occupation = [0.6, 0.65, 0.7]
     threshold = [0.03, 0.1]           # constant thresholds ...
     threshold_range = [[0.05, 0.15]]  # ... and/or uniform ranges
+    threshold_weibull = [[3.0, 0.1]]  # ... and/or Weibull [shape, scale]
     f_rms = [1e-5]
     boundary = ["periodic"]
     loading = ["uniaxial"]
@@ -66,7 +67,7 @@ class CampaignSpecError(ValueError):
 
 _SECTIONS = {
     "campaign": {"name", "seed", "output"},
-    "grid": {"lattice", "size", "configurations", "occupation", "threshold", "threshold_range",
+    "grid": {"lattice", "size", "configurations", "occupation", "threshold", "threshold_range", "threshold_weibull",
              "f_rms", "boundary", "loading", "dilution"},
     "protocol": {f.name for f in fields(ProtocolOptions)} - {"fire", "loading"},
     "fire": {f.name for f in fields(FireOptions)} - {"f_rms"},
@@ -172,14 +173,18 @@ def parse_spec(text: str, base: Path = Path(".")) -> CampaignSpec:
     thresholds = []
     if "threshold" in grid:
         thresholds += [("threshold", ThresholdSpec.constant, (v,)) for v in _list(grid, "threshold", float)]
-    if "threshold_range" in grid:
-        rng = grid["threshold_range"]
-        if not isinstance(rng, list) or not rng:
-            raise CampaignSpecError("grid.threshold_range", "must be a non-empty list of [min, max] pairs")
-        for pair in rng:
-            if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, (int, float)) for x in pair)):
-                raise CampaignSpecError("grid.threshold_range", f"each entry must be [min, max] (got {pair!r})")
-            thresholds.append(("threshold_range", ThresholdSpec.uniform, tuple(float(x) for x in pair)))
+    for key, make, what in (("threshold_range", ThresholdSpec.uniform, "[min, max]"),
+                            ("threshold_weibull", ThresholdSpec.weibull, "[shape, scale]")):
+        if key not in grid:
+            continue
+        pairs = grid[key]
+        if not isinstance(pairs, list) or not pairs:
+            raise CampaignSpecError(f"grid.{key}", f"must be a non-empty list of {what} pairs")
+        for pair in pairs:
+            if not (isinstance(pair, list) and len(pair) == 2
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)):
+                raise CampaignSpecError(f"grid.{key}", f"each entry must be {what} (got {pair!r})")
+            thresholds.append((key, make, tuple(float(x) for x in pair)))
     if not thresholds:
         thresholds = [("threshold", ThresholdSpec.constant, (0.03,))]
     thr_specs = []

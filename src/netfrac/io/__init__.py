@@ -1,4 +1,7 @@
-"""File formats: the only package that imports h5py (and later pyarrow, gsd)."""
+"""File formats: run files and checkpoints (HDF5), LAMMPS data, GSD.
+
+The only package that imports h5py and gsd; Parquet tables are written and
+read with pyarrow by the campaign and analysis layers."""
 
 from .checkpoint import checkpoint_path, read_checkpoint, write_checkpoint
 from .gsd import read_gsd, write_gsd

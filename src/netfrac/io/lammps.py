@@ -41,7 +41,6 @@ def write_lammps_data(path, *, box, positions, bonds, title: str = "netfrac netw
     box = np.asarray(box, dtype=np.float64)
     d = box.shape[0]
     pos = np.asarray(positions, dtype=np.float64)
-    # wrap into the box through fractional coordinates
     # wrap into the box; a node already inside keeps its coordinates bit for bit
     image = np.floor(pos @ np.linalg.inv(box).T).astype(np.int64)
     wrapped = pos - image @ box.T
