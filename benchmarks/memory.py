@@ -13,8 +13,6 @@ import resource
 import sys
 import time
 
-import numpy as np
-
 from netfrac.minimize.fire import Workspace
 from netfrac.network import NetworkSpec, build_network
 from netfrac.protocol import ProtocolState

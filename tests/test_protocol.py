@@ -8,7 +8,7 @@ import pytest
 from netfrac.errors import ParameterError
 from netfrac.minimize import FireOptions
 from netfrac.network import NetworkSpec
-from netfrac.protocol import BreakRecord, EndRecord, ProtocolOptions, StepRecord, quasistatic
+from netfrac.protocol import BreakRecord, ProtocolOptions, StepRecord, quasistatic
 from netfrac.simulation import simulate
 
 from conftest import bond_id

@@ -372,28 +372,32 @@ def bootstrap(samples: Sequence[np.ndarray], statistic: Callable[[list], object]
                            np.percentile(reps, 100 - tail, axis=0), confidence, reps, failed)
 
 
+def threshold_spec(params: dict):
+    """The :class:`~netfrac.network.ThresholdSpec` of a parameter set (a table row)."""
+    from ..network import ThresholdSpec
+
+    kind = params.get("threshold_kind", "constant")
+    if kind == "uniform":
+        return ThresholdSpec.uniform(params["lambda_min"], params["lambda_max"])
+    if kind == "weibull":
+        return ThresholdSpec.weibull(params["weibull_shape"], params["weibull_scale"])
+    return ThresholdSpec.constant(params["lambda"])
+
+
 def threshold_label(params: dict) -> str:
     """The threshold distribution of a parameter set in the paper's symbols."""
-    kind = params.get("threshold_kind", "constant")
-    if kind == "constant":
-        return f"λ = {params['lambda']:g}"
-    if kind == "uniform":
-        return f"λ ∈ [{params['lambda_min']:g}, {params['lambda_max']:g}]"
-    if kind == "weibull":
-        return f"λ ~ Weibull(k = {params['weibull_shape']:g}, scale {params['weibull_scale']:g})"
-    return f"λ: {kind}"
+    try:
+        return threshold_spec(params).label
+    except (KeyError, ValueError):
+        return f"λ: {params.get('threshold_kind')}"
 
 
 def mean_threshold(params: dict) -> float:
-    """<lambda> of a parameter set: lambda, or the midpoint of a uniform range."""
-    kind = params.get("threshold_kind", "constant")
-    if kind == "constant":
-        return float(params["lambda"])
-    if kind == "uniform":
-        return 0.5 * (float(params["lambda_min"]) + float(params["lambda_max"]))
-    if kind == "weibull":
-        return float(params["weibull_scale"]) * math.gamma(1.0 + 1.0 / float(params["weibull_shape"]))
-    return math.nan
+    """<lambda> of a parameter set (see :attr:`ThresholdSpec.mean`)."""
+    try:
+        return threshold_spec(params).mean
+    except (KeyError, ValueError):
+        return math.nan
 
 
 _DISPLAY = {"L": "L", "p": "p", "f_rms": "F_RMS", "lattice": "", "boundary": "", "loading": "", "dilution": ""}

@@ -39,12 +39,12 @@ def save_figure(fig, path, *, dpi: int = 150) -> Path:
 
 
 def _threshold_text(thr: dict) -> str:
-    kind = thr.get("kind")
-    if kind == "constant":
-        return f"λ = {thr.get('value')}"
-    if kind == "weibull":
-        return f"λ ~ Weibull({thr.get('shape')}, {thr.get('scale')})"
-    return f"λ ∈ [{thr.get('minimum')}, {thr.get('maximum')}]"
+    from ..network import ThresholdSpec
+
+    try:
+        return ThresholdSpec.from_dict(thr).label
+    except (TypeError, ValueError):
+        return "λ: ?"
 
 
 def _label(result: RunResult) -> str:

@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
+from ..lattice import get_unit_cell
 from ..minimize import FireOptions
 from ..network import NetworkSpec, ThresholdSpec
 from ..protocol import ProtocolOptions
@@ -292,9 +293,6 @@ def _task(spec, lattice, size, p, boundary, thr, f_rms, loading, seed, c) -> Run
     try:
         net = NetworkSpec(lattice=lattice, size=size, occupation=p, dilution=spec.dilution,
                           threshold=thr, boundary=boundary, seed=seed)
-        from ..lattice import build_lattice  # noqa: F401  (size rules live with the lattice)
-        from ..lattice.unitcell import get_unit_cell
-
         msg = get_unit_cell(net.lattice).size_rule(size)
         if msg:
             raise ParameterError("size", f"L {msg} for {net.lattice}")

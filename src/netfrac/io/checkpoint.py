@@ -20,10 +20,9 @@ from .._files import atomic_path
 from ..errors import RunFileError
 from ..network import Network
 from ..protocol import EndRecord, ProtocolState
+from .runfile import read_network_group, read_records, write_network_group, write_records
 
 FORMAT = "netfrac-checkpoint"
-_NETWORK_ARRAYS = ("box", "positions", "bonds", "shifts", "rest_length", "threshold")
-_NETWORK_ATTRS = ("lattice", "size", "z_max", "n_lattice_bonds", "boundary")
 
 
 def checkpoint_path(run_path) -> Path:
@@ -39,15 +38,8 @@ def write_checkpoint(path, *, parameters: dict, network: Network, steps: dict, b
             f.attrs["format"] = FORMAT
             f.attrs["parameters"] = json.dumps(parameters, sort_keys=True)
             f.attrs["elapsed"] = float(elapsed)
-            g = f.create_group("network")
-            for name in _NETWORK_ARRAYS:
-                g.create_dataset(name, data=getattr(network, name))
-            for name in _NETWORK_ATTRS:
-                g.attrs[name] = getattr(network, name)
-            for kind, cols in (("steps", steps), ("breaks", breaks)):
-                gg = f.create_group(f"records/{kind}")
-                for name, col in cols.items():
-                    gg.create_dataset(name, data=col)
+            write_network_group(f.create_group("network"), network)
+            write_records(f, steps, breaks)
             s = f.create_group("state")
             s.create_dataset("positions", data=state.positions)
             s.create_dataset("box", data=state.box)
@@ -76,14 +68,8 @@ def read_checkpoint(path):
         with f:
             if f.attrs.get("format") != FORMAT or not bool(f.attrs.get("complete", False)):
                 raise RunFileError(f"{path}: not a complete netfrac checkpoint")
-            g = f["network"]
-            network = Network(
-                **{name: np.ascontiguousarray(g[name][()]) for name in _NETWORK_ARRAYS},
-                **{name: (g.attrs[name].item() if hasattr(g.attrs[name], "item") else str(g.attrs[name]))
-                   for name in _NETWORK_ATTRS},
-            )
-            steps = {k: v[()] for k, v in f["records/steps"].items()}
-            breaks = {k: v[()] for k, v in f["records/breaks"].items()}
+            network = read_network_group(f["network"])
+            steps, breaks = read_records(f)
             s = f["state"]
             sc = json.loads(s.attrs["scalars"])
             state = ProtocolState(

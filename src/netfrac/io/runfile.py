@@ -37,6 +37,42 @@ FORMAT_VERSION = 1
 _NETWORK_ARRAYS = ("box", "positions", "bonds", "shifts", "rest_length", "threshold")
 
 
+def write_network_group(g, net: Network) -> None:
+    """The network's arrays and attributes into HDF5 group ``g`` (run files and checkpoints)."""
+    for name in _NETWORK_ARRAYS:
+        g.create_dataset(name, data=getattr(net, name))
+    g.attrs["lattice"] = net.lattice
+    g.attrs["size"] = int(net.size)
+    g.attrs["z_max"] = int(net.z_max)
+    g.attrs["n_lattice_bonds"] = int(net.n_lattice_bonds)
+    g.attrs["N_in"] = int(net.N_in)
+    g.attrs["boundary"] = net.boundary
+
+
+def read_network_group(g) -> Network:
+    return Network(
+        **{name: np.ascontiguousarray(g[name][()]) for name in _NETWORK_ARRAYS},
+        lattice=str(g.attrs["lattice"]),
+        size=int(g.attrs["size"]),
+        z_max=int(g.attrs["z_max"]),
+        n_lattice_bonds=int(g.attrs["n_lattice_bonds"]),
+        boundary=str(g.attrs.get("boundary", "periodic")),
+    )
+
+
+def write_records(f, steps: dict, breaks: dict) -> None:
+    """Per-step and per-break columns into ``/records/steps`` and ``/records/breaks``."""
+    for kind, cols in (("steps", steps), ("breaks", breaks)):
+        gg = f.create_group(f"records/{kind}")
+        for name, col in cols.items():
+            gg.create_dataset(name, data=col)
+
+
+def read_records(f) -> tuple[dict, dict]:
+    return ({k: v[()] for k, v in f["records/steps"].items()},
+            {k: v[()] for k, v in f["records/breaks"].items()})
+
+
 def _attr(value):
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
@@ -59,20 +95,8 @@ def write_run(path, result: RunResult) -> Path:
             f.attrs["reason"] = result.reason
             f.attrs["seed"] = int(result.seed)
             f.attrs["parameters"] = json.dumps(result.parameters, sort_keys=True)
-            net = result.network
-            g = f.create_group("network")
-            for name in _NETWORK_ARRAYS:
-                g.create_dataset(name, data=getattr(net, name))
-            g.attrs["lattice"] = net.lattice
-            g.attrs["size"] = int(net.size)
-            g.attrs["z_max"] = int(net.z_max)
-            g.attrs["n_lattice_bonds"] = int(net.n_lattice_bonds)
-            g.attrs["N_in"] = int(net.N_in)
-            g.attrs["boundary"] = net.boundary
-            for kind, cols in (("steps", result.steps), ("breaks", result.breaks)):
-                gg = f.create_group(f"records/{kind}")
-                for name, col in cols.items():
-                    gg.create_dataset(name, data=col)
+            write_network_group(f.create_group("network"), result.network)
+            write_records(f, result.steps, result.breaks)
             g = f.create_group("final")
             g.create_dataset("positions", data=result.final_positions)
             g.create_dataset("box", data=result.final_box)
@@ -116,16 +140,8 @@ def read_run(path) -> RunResult:
             if not bool(f.attrs.get("complete", False)):
                 raise RunFileError(f"{path}: unfinished run file")
             g = f["network"]
-            network = Network(
-                **{name: np.ascontiguousarray(g[name][()]) for name in _NETWORK_ARRAYS},
-                lattice=str(g.attrs["lattice"]),
-                size=int(g.attrs["size"]),
-                z_max=int(g.attrs["z_max"]),
-                n_lattice_bonds=int(g.attrs["n_lattice_bonds"]),
-                boundary=str(g.attrs.get("boundary", "periodic")),
-            )
-            steps = {k: v[()] for k, v in f["records/steps"].items()}
-            breaks = {k: v[()] for k, v in f["records/breaks"].items()}
+            network = read_network_group(g)
+            steps, breaks = read_records(f)
             fin = f["final"]
             return RunResult(
                 parameters=json.loads(f.attrs["parameters"]),

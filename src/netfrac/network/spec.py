@@ -79,6 +79,15 @@ class ThresholdSpec:
             return self.scale * math.gamma(1.0 + 1.0 / self.shape)
         return 0.5 * (self.minimum + self.maximum)
 
+    @property
+    def label(self) -> str:
+        """The distribution in the paper's symbols, for legends and tables."""
+        if self.kind == "constant":
+            return f"λ = {self.value:g}"
+        if self.kind == "weibull":
+            return f"λ ~ Weibull(k = {self.shape:g}, scale {self.scale:g})"
+        return f"λ ∈ [{self.minimum:g}, {self.maximum:g}]"
+
     def draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
         if self.kind == "constant":
             return np.full(n, self.value, dtype=np.float64)
