@@ -119,6 +119,10 @@ def test_bad_run_input_gives_one_line_and_no_file(tmp_path, args, name):
         (["--boundary", "affine-walls"], lambda d: d["parameters"]["network"]["boundary"] == "affine-walls"),
         (["--loading", "shear"], lambda d: d["parameters"]["protocol"]["loading"] == "shear"),
         (["--threshold-weibull", "3", "0.05"], lambda d: d["parameters"]["network"]["threshold"]["kind"] == "weibull"),
+        (["--fire-variant", "2", "--force-criterion", "rms", "--onset", "decade", "--predictor", "affine"],
+         lambda d: (d["parameters"]["protocol"]["fire"]["variant"], d["parameters"]["protocol"]["fire"]["max_force_criterion"],
+                    d["parameters"]["protocol"]["onset"], d["parameters"]["protocol"]["predictor"]) == (2, False, "decade", "affine")),
+        (["--dt-max", "auto"], lambda d: 0.38 < d["parameters"]["protocol"]["fire"]["dt_max"] < 0.45),
     ],
 )
 def test_run_options_reach_the_run_file(tmp_path, args, check):

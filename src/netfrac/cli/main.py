@@ -55,6 +55,14 @@ def main():
 @click.option("--dt-max", default=None, help="FIRE maximum time step, or 'auto' (half the stability "
               "limit from the largest Hessian eigenvalue) [default: 0.4].")
 @click.option("--max-iter", type=int, default=None, help="FIRE iteration cap per relaxation.")
+@click.option("--fire-variant", type=click.Choice(["1", "2"]), default="1", show_default=True,
+              help="FIRE (Bitzek 2006) or FIRE 2.0 (Guenole 2020).")
+@click.option("--force-criterion", type=click.Choice(["both", "rms"]), default="both", show_default=True,
+              help="Relaxed when RMS and max node force < F_RMS (the paper), or the RMS force only.")
+@click.option("--onset", type=click.Choice(["bracket", "decade"]), default="bracket", show_default=True,
+              help="How a refined strain step is chosen.")
+@click.option("--predictor", type=click.Choice(["secant", "affine"]), default="secant", show_default=True,
+              help="Start of a strain-step relaxation.")
 @click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
 @click.option("--checkpoint-every-breaks", type=int, default=50, show_default=True,
@@ -78,7 +86,7 @@ def run(**kw):
 def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
          seed, f_rms, strain_step,
          min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
-         network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
+         fire_variant, force_criterion, onset, predictor, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
     from ..errors import ParameterError
     from ..io import read_lammps_data
     from ..minimize import FireOptions
@@ -127,7 +135,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     out = Path(output)
     if not out.parent.exists():
         raise ParameterError("output", f"folder {out.parent} does not exist")
-    fire_kw = {"f_rms": f_rms}
+    fire_kw = {"f_rms": f_rms, "variant": int(fire_variant), "max_force_criterion": force_criterion == "both"}
     if dt_max is not None and dt_max != "auto":
         try:
             dt_max = float(dt_max)
@@ -139,6 +147,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     options = ProtocolOptions(
         strain_step=strain_step, min_strain_step=min_strain_step, refine=not fixed_step,
         max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks, loading=loading,
+        onset=onset, predictor=predictor,
         fire=FireOptions(**fire_kw),
     )
     network, source = None, None
