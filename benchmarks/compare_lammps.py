@@ -105,6 +105,7 @@ def main():
     rows = []
     full = FireOptions()
     rms = FireOptions(max_force_criterion=False)
+    rms2 = FireOptions(max_force_criterion=False, variant=2)
     tmp = Path(tempfile.mkdtemp())
 
     L1 = 64 if args.quick else 256
@@ -118,7 +119,8 @@ def main():
         lmp.strain(0.05)
         t, it = lmp.relax()
         best["lammps"] = min(best.get("lammps", (np.inf, 0)), (t, it))
-        for name, opts in (("netfrac RMS only", rms), ("netfrac RMS and max", full)):
+        for name, opts in (("netfrac RMS only", rms), ("netfrac FIRE 2.0, RMS only", rms2),
+                           ("netfrac RMS and max", full)):
             pos, box = strained(net)
             best[name] = min(best.get(name, (np.inf, 0)), netfrac_relax(net, pos, box, intact, ws, opts))
         lmp.lmp.close()
@@ -131,7 +133,8 @@ def main():
     data = write_lammps_data(tmp / "m.data", box=net.box, positions=net.positions, bonds=net.bonds)
     ws = Workspace(net)
     results = {}
-    for name, opts in (("netfrac RMS only", rms), ("netfrac RMS and max", full)):
+    for name, opts in (("netfrac RMS only", rms), ("netfrac FIRE 2.0, RMS only", rms2),
+                       ("netfrac RMS and max", full)):
         intact = np.ones(net.N_in, bool)
         pos, box = strained(net)
         relax(pos, box, net, intact, opts, ws)
