@@ -119,3 +119,31 @@ def test_report_recollects_a_stale_table(campaign, report, tmp_path):
 def test_report_on_a_folder_that_is_not_a_campaign(tmp_path):
     res = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert res.exit_code == 2 and "not a campaign folder" in res.output
+
+
+def test_report_from_a_committed_table_without_run_files(tmp_path):
+    """docs/validation keeps only runs.parquet: the report must still draw
+    the ensemble figures and say why the single-run pictures are missing."""
+    import shutil
+
+    from netfrac.analysis.report import write_report
+    from netfrac.campaign import collect, parse_spec, run_campaign
+
+    text = """
+[campaign]
+seed = 3
+output = "c"
+[grid]
+size = [8, 12]
+configurations = 2
+occupation = [0.7, 0.8]
+threshold = [0.05]
+"""
+    spec = parse_spec(text, base=tmp_path)
+    run_campaign(spec, workers=0, progress=False)
+    collect(spec.output)
+    shutil.rmtree(spec.output / "runs")
+    shutil.rmtree(spec.output / "failures")
+    rep = write_report(spec.output, output=tmp_path / "rep", formats=("png",), n_bootstrap=0)
+    assert rep.figures and all(p.is_file() for files in rep.figures.values() for p in files)
+    assert any("no run file" in r for r in rep.skipped.values())

@@ -211,6 +211,8 @@ def _needs_collect(directory: Path) -> bool:
     table = directory / "runs.parquet"
     if not table.is_file():
         return True
+    if not (directory / "runs").is_dir():  # a committed table without its run files
+        return False
     newest = max((p.stat().st_mtime for sub in ("runs", "failures") for p in (directory / sub).glob("*")
                   if not p.name.startswith(".") and p.suffix in (".h5", ".json")), default=0.0)
     return newest > table.stat().st_mtime
@@ -279,8 +281,8 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
     from .plots import plot_network, plot_postmortem, plot_stress_strain_runs
 
     directory = Path(campaign_dir)
-    if not (directory / "runs").is_dir():
-        raise FileNotFoundError(f"{directory}: not a campaign folder (no runs/)")
+    if not (directory / "runs").is_dir() and not (directory / "runs.parquet").is_file():
+        raise FileNotFoundError(f"{directory}: not a campaign folder (no runs/ and no runs.parquet)")
     table_path = collect(directory) if _needs_collect(directory) else directory / "runs.parquet"
     out = Path(output) if output is not None else directory / "report"
     out.mkdir(parents=True, exist_ok=True)

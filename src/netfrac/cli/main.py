@@ -458,8 +458,9 @@ def report(directory, output, formats, n_bootstrap, seed, no_run_pictures):
     """Write every figure a campaign's data supports, with the fits, and an index.html."""
     from ..analysis.report import write_report
 
-    if not (Path(directory) / "runs").is_dir():
-        raise _Exit2(f"{directory}: not a campaign folder (no runs/)")
+    d = Path(directory)
+    if not (d / "runs").is_dir() and not (d / "runs.parquet").is_file():
+        raise _Exit2(f"{directory}: not a campaign folder (no runs/ and no runs.parquet)")
     if n_bootstrap < 0:
         raise _Exit2("--bootstrap: must be >= 0")
     rep = write_report(directory, output=output, formats=formats or ("png", "pdf"), n_bootstrap=n_bootstrap,
