@@ -40,6 +40,8 @@ from netfrac.minimize import FireOptions, relax
 from netfrac.minimize.fire import Workspace
 from netfrac.network import NetworkSpec, build_network
 
+from run import strained  # benchmarks/run.py: the same 5 % affine strain in both scripts
+
 
 def load_lammps():
     # the PyPI wheel links libmpi from the mpich wheel in <prefix>/lib
@@ -48,14 +50,6 @@ def load_lammps():
     from lammps import lammps
 
     return lammps
-
-
-def strained(net, eps=0.05):
-    pos = net.positions.copy()
-    box = net.box.copy()
-    pos[:, 1] *= 1 + eps
-    box[1, 1] *= 1 + eps
-    return pos, box
 
 
 class Lammps:

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _kernels
 
-#: Axis of the uniaxial load (y).
+#: Axis of the uniaxial load (y); the one definition, used by the protocol too.
 LOAD_AXIS = 1
 
 

@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from ..mechanics.springs import LOAD_AXIS
 from ..network import BOUNDARIES
 from .connectivity import connects, spans
 
 LOADINGS = ("uniaxial", "shear")
-#: Load axis (y) for uniaxial loading, and the gradient axis of simple shear.
-LOAD_AXIS = 1
+# LOAD_AXIS (y): the axis of uniaxial loading and the gradient axis of simple shear.
 
 
 class Loading:
