@@ -63,6 +63,9 @@ def main():
               help="How a refined strain step is chosen.")
 @click.option("--predictor", type=click.Choice(["secant", "affine"]), default="secant", show_default=True,
               help="Start of a strain-step relaxation.")
+@click.option("--active-radius", type=int, default=0, show_default=True,
+              help="After a break relax only a region of this many bond hops around it first, grown where a "
+                   "global force check fails (0: relax the whole network).")
 @click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
 @click.option("--checkpoint-every-breaks", type=int, default=50, show_default=True,
@@ -86,7 +89,7 @@ def run(**kw):
 def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
          seed, f_rms, strain_step,
          min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
-         fire_variant, force_criterion, onset, predictor, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
+         fire_variant, force_criterion, onset, predictor, active_radius, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
     from ..errors import ParameterError
     from ..io import read_lammps_data
     from ..minimize import FireOptions
@@ -147,7 +150,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     options = ProtocolOptions(
         strain_step=strain_step, min_strain_step=min_strain_step, refine=not fixed_step,
         max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks, loading=loading,
-        onset=onset, predictor=predictor,
+        onset=onset, predictor=predictor, active_radius=active_radius,
         fire=FireOptions(**fire_kw),
     )
     network, source = None, None

@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..mechanics import bond_ratio, max_ratio, stress_tensor
 from ..minimize import FireOptions, relax
+from ..minimize.active import ActiveRegion, ActiveRegionOptions
 from ..minimize.fire import RelaxResult, Workspace
 from .loading import LOADINGS, make_loading
 from .records import BreakRecord, EndRecord, StepRecord
@@ -59,6 +60,16 @@ class ProtocolOptions:
                       iterations that takes.
     loading:          "uniaxial" (along y) or "shear" (simple shear, sigma_xy);
                       the network's boundary picks the variant (SPEC §3).
+    active_radius:    0 (default): relax the whole network after every break.
+                      R > 0: relax a region of R bond hops around the broken
+                      bond first, grown where a global force check fails
+                      (:mod:`netfrac.minimize.active`, which defines the
+                      acceptance criterion); strain steps and the relaxation
+                      after the break that splits the network stay global.
+    active_far_force: the region's acceptance bound on any node force, in
+                      units of F_RMS (the RMS criterion stays F_RMS).
+    active_max_fraction: a region beyond this fraction of the nodes is
+                      replaced by a global relaxation.
     fire:             minimizer options, F_RMS included.
     """
 
@@ -71,6 +82,9 @@ class ProtocolOptions:
     max_breaks: int | None = None
     predictor: str = "secant"
     loading: str = "uniaxial"
+    active_radius: int = 0
+    active_far_force: float = 10.0
+    active_max_fraction: float = 0.25
     fire: FireOptions = field(default_factory=FireOptions)
 
     def __post_init__(self):
@@ -95,6 +109,17 @@ class ProtocolOptions:
             raise ParameterError("predictor", f"must be one of {PREDICTORS} (got {self.predictor!r})")
         if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
+        if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
+            raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
+        if self.active_radius:
+            self.active_region()
+
+    def active_region(self) -> ActiveRegionOptions | None:
+        """The active-region options, or None for global relaxation after breaks."""
+        if not self.active_radius:
+            return None
+        return ActiveRegionOptions(radius=int(self.active_radius), far_force=self.active_far_force,
+                                   max_fraction=self.active_max_fraction)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -176,6 +201,8 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     loading = make_loading(opts.loading, network)
     a, b = loading.stress_component
     ws = Workspace(network, frozen_dofs=loading.frozen_dofs)
+    region_options = opts.active_region()
+    active = ActiveRegion(network, region_options, ws) if region_options is not None else None
 
     def do_relax() -> RelaxResult:
         res = relax(st.positions, st.box, network, st.intact, fire, ws)
@@ -255,7 +282,12 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             st.intact[best] = False
             st.n_broken += 1
             failed = not loading.spans(st.intact)
-            res = do_relax()
+            if active is not None and not failed:
+                res = active.relax(st.positions, st.box, st.intact, best, fire)
+                st.relaxations += 1
+                st.iterations += res.iterations
+            else:
+                res = do_relax()
             stress_after = sigma()
             yield BreakRecord(st.strain, best, r_max, stress_now, stress_after, res.iterations, st.n_broken)
             stress_now = stress_after
