@@ -9,7 +9,10 @@ uniaxial strain, same tolerance, one process, one core:
 1. one relaxation of an L = 256, p = 0.65 network from 5 % strain;
 2. re-relaxation after breaking bonds one at a time at 5 % strain, L = 128:
    netfrac picks the 20 bonds (largest ratio first); LAMMPS deletes the same
-   bonds in the same order; medians.
+   bonds in the same order; medians;
+3. the same at L = 512 from 2 % strain (8 breaks), with netfrac's
+   active-region relaxation (``active_radius`` 32, the paper's RMS and max
+   criterion, netfrac.minimize.active) beside global relaxations.
 
 LAMMPS: bond_style harmonic (K = 1/2, r0 = 1, i.e. unit springs), min_style
 fire with the integrator and constants of netfrac's FIRE (semi-implicit
@@ -37,6 +40,7 @@ import numpy as np
 from netfrac.io import write_lammps_data
 from netfrac.mechanics import max_ratio
 from netfrac.minimize import FireOptions, relax
+from netfrac.minimize.active import ActiveRegion, ActiveRegionOptions
 from netfrac.minimize.fire import Workspace
 from netfrac.network import NetworkSpec, build_network
 
@@ -91,9 +95,56 @@ def netfrac_relax(net, pos, box, intact, ws, opts):
     return time.perf_counter() - t, res.iterations
 
 
+def bench_active(lammps_cls, tmp, L, n_breaks, eps=0.02):
+    """Item 3: re-relaxations after the same breaks, global and active region."""
+    net = build_network(NetworkSpec(size=L, occupation=0.65, seed=1))
+    data = write_lammps_data(tmp / "a.data", box=net.box, positions=net.positions, bonds=net.bonds)
+    full = FireOptions()
+    ws = Workspace(net)
+    pos0, box = strained(net, eps)
+    intact0 = np.ones(net.N_in, bool)
+    relax(pos0, box, net, intact0, full, ws)
+    results = {}
+    sequence = None
+    for name, opts, radius in (("netfrac RMS and max, global", full, 0),
+                               ("netfrac RMS only, global", FireOptions(max_force_criterion=False), 0),
+                               ("netfrac RMS and max, active region R=32", full, 32)):
+        pos, intact = pos0.copy(), intact0.copy()
+        region = ActiveRegion(net, ActiveRegionOptions(radius=radius), ws) if radius else None
+        times, its, seq = [], [], []
+        for k in range(n_breaks):
+            b = sequence[k] if sequence is not None else max_ratio(pos, box, net, intact)[0]
+            intact[b] = False
+            seq.append(b)
+            t = time.perf_counter()
+            res = region.relax(pos, box, intact, b, opts) if region else relax(pos, box, net, intact, opts, ws)
+            times.append(time.perf_counter() - t)
+            its.append(res.iterations)
+        sequence = seq
+        results[name] = (statistics.median(times), statistics.median(its))
+        if region:
+            print(f"  active region: {region.stats}", flush=True)
+    lmp = Lammps(lammps_cls, net, data, 1e-5)
+    lmp.strain(eps)
+    lmp.relax()
+    times, its = [], []
+    for b in sequence:
+        i, j = net.bonds[b]
+        lmp.delete_bond(int(i), int(j))
+        t, it = lmp.relax()
+        times.append(t)
+        its.append(it)
+    lmp.lmp.close()
+    results["lammps"] = (statistics.median(times), statistics.median(its))
+    ref = results["lammps"][0]
+    return [(f"re-relax after a break, L={L}, {eps:.0%} strain (median of {n_breaks})", name, t, it, ref / t)
+            for name, (t, it) in results.items()]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-large", action="store_true", help="skip item 3 (L = 512)")
     args = ap.parse_args()
     lammps_cls = load_lammps()
     rows = []
@@ -158,6 +209,9 @@ def main():
     ref = results["lammps"][0]
     for name, (t, it) in results.items():
         rows.append((f"re-relax after a break, L={L2} (median of 20)", name, t, it, ref / t))
+
+    if not args.skip_large:
+        rows += bench_active(lammps_cls, tmp, 64 if args.quick else 512, n_breaks=8)
 
     print()
     print("| benchmark | code | seconds | iterations | speed-up vs LAMMPS |")

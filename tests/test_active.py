@@ -8,7 +8,7 @@ from scipy.sparse.csgraph import shortest_path
 from netfrac.errors import ParameterError
 from netfrac.mechanics import energy_forces, max_ratio
 from netfrac.minimize import FireOptions, relax
-from netfrac.minimize.active import ActiveRegion, ActiveRegionOptions, bond_adjacency
+from netfrac.minimize.active import ActiveRegion, ActiveRegionOptions
 from netfrac.minimize.fire import Workspace, polish
 from netfrac.network import NetworkSpec, ThresholdSpec
 from netfrac.protocol import ProtocolOptions
@@ -69,7 +69,7 @@ def test_region_and_its_bonds_match_graph_distances(make_network):
 
 def test_adjacency_lists_every_bond_from_both_ends(make_network):
     net = make_network(size=8, occupation=0.8, seed=2)
-    start, neighbour, bond = bond_adjacency(net)
+    start, neighbour, bond = net.adjacency
     for u in (0, 7, 33):
         got = sorted(zip(neighbour[start[u]:start[u + 1]], bond[start[u]:start[u + 1]]))
         want = sorted([(j, b) for b, (i, j) in enumerate(net.bonds) if i == u]

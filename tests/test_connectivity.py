@@ -1,6 +1,7 @@
 """Failure detection on hand-built networks."""
 
 import numpy as np
+import pytest
 
 from netfrac.network import NetworkSpec, build_network
 from netfrac.protocol import spans
@@ -54,3 +55,34 @@ def test_spanning_probability_crosses_half_near_bond_percolation():
                         for net in (build_network(NetworkSpec(size=L, occupation=p, seed=s)) for s in range(n))])
 
     assert fraction(0.30) < 0.5 < fraction(0.40)
+
+
+@pytest.mark.parametrize("lattice,boundary,dim_size", [("triangular", "periodic", 10), ("triangular", "free-x", 10),
+                                                       ("square", "affine-walls", 10), ("fcc", "periodic", 4),
+                                                       ("honeycomb", "periodic", 12)])
+def test_local_rejoin_never_hides_a_change_of_the_failure_criterion(lattice, boundary, dim_size):
+    # break random bonds one at a time down to failure; whenever the local
+    # shortcut says "rejoined", the full criterion must not have changed
+    from netfrac.network import NetworkSpec, build_network
+    from netfrac.protocol.connectivity import LocalRejoin
+    from netfrac.protocol.loading import make_loading
+
+    net = build_network(NetworkSpec(lattice=lattice, size=dim_size, occupation=0.9, seed=3, boundary=boundary))
+    loading = make_loading("uniaxial", net)
+    intact = np.ones(net.N_in, bool)
+    rejoin = LocalRejoin(net, depth=8)
+    rng = np.random.default_rng(0)
+    before = loading.spans(intact)
+    n_shortcut = n_changed = 0
+    for b in rng.permutation(net.N_in):
+        intact[b] = False
+        after = loading.spans(intact)
+        if rejoin(intact, b):
+            n_shortcut += 1
+            assert after == before
+        n_changed += after != before
+        before = after
+        if not after:
+            break
+    assert n_shortcut > 10 and n_changed == 1
+    assert (rejoin.hop == -1).all()

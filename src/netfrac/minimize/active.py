@@ -67,23 +67,6 @@ class ActiveRegionOptions:
             raise ParameterError("active-max-fraction", f"must be in (0, 1] (got {self.max_fraction})")
 
 
-def bond_adjacency(network):
-    """Both-way adjacency of the network's bonds in CSR form:
-    ``(start, neighbour, bond)`` with node u's entries in
-    ``start[u]:start[u + 1]``."""
-    n = network.n_nodes
-    m = network.N_in
-    i = network.bonds[:, 0].astype(np.int64)
-    j = network.bonds[:, 1].astype(np.int64)
-    ends = np.concatenate([i, j])
-    order = np.argsort(ends, kind="stable")
-    neighbour = np.concatenate([j, i])[order].astype(np.int32)
-    bond = np.concatenate([np.arange(m), np.arange(m)])[order].astype(np.int32)
-    start = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(ends, minlength=n), out=start[1:])
-    return start, neighbour, bond
-
-
 @dataclass
 class ActiveStats:
     """Counters over the relaxations of one :class:`ActiveRegion`."""
@@ -108,7 +91,7 @@ class ActiveRegion:
         self.network = network
         self.options = options
         self.workspace = workspace
-        self.adj_start, self.adj_node, self.adj_bond = bond_adjacency(network)
+        self.adj_start, self.adj_node, self.adj_bond = network.adjacency
         n = network.n_nodes
         self.in_region = np.zeros(n, np.int8)
         self.members = np.empty(n, np.int32)

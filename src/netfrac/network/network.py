@@ -79,6 +79,22 @@ class Network:
         return np.searchsorted(self.bonds[:, 0], np.arange(self.n_nodes + 1)).astype(np.int64)
 
     @cached_property
+    def adjacency(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Both-way bond adjacency in CSR form, ``(start, neighbour, bond)``:
+        node u's entries are ``start[u]:start[u + 1]``, each a neighbour and
+        the bond joining them (every bond appears once from each end)."""
+        m = self.N_in
+        i = self.bonds[:, 0].astype(np.int64)
+        j = self.bonds[:, 1].astype(np.int64)
+        ends = np.concatenate([i, j])
+        order = np.argsort(ends, kind="stable")
+        neighbour = np.concatenate([j, i])[order].astype(np.int32)
+        bond = np.concatenate([np.arange(m), np.arange(m)])[order].astype(np.int32)
+        start = np.zeros(self.n_nodes + 1, np.int64)
+        np.cumsum(np.bincount(ends, minlength=self.n_nodes), out=start[1:])
+        return start, neighbour, bond
+
+    @cached_property
     def walls(self) -> tuple[np.ndarray, np.ndarray]:
         """(bottom, top) node ids: the rows of smallest and largest y at rest
         (the walls of the ``affine-walls`` boundary)."""

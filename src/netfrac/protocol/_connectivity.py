@@ -94,3 +94,56 @@ def _find_plain(parent, x):
         parent[x] = parent[parent[x]]
         x = parent[x]
     return x
+
+
+@kernel
+def rejoined(adj_start, adj_node, adj_bond, bonds, shifts, intact, bond, depth, hop, image, queue):
+    """True if the ends i, j of ``bond`` (already broken) are still joined
+    by a path of at most ``depth`` intact bonds whose image offset from i to
+    j equals the broken bond's shift.
+
+    Then the bond's loop has zero winding, so removing the bond changes
+    neither the clusters nor any cluster's winding: every cycle through the
+    bond can take the path instead with the same winding.  ``hop`` (int32,
+    N) must be -1 on entry and is restored; ``image`` (int32, (N, d)) and
+    ``queue`` (int32, N) are scratch.
+    """
+    d = shifts.shape[1]
+    i = bonds[bond, 0]
+    j = bonds[bond, 1]
+    hop[i] = 0
+    for k in range(d):
+        image[i, k] = 0
+    queue[0] = i
+    tail = 1
+    head = 0
+    found = False
+    while head < tail and not found:
+        u = queue[head]
+        head += 1
+        h = hop[u]
+        if h >= depth:
+            continue
+        for e in range(adj_start[u], adj_start[u + 1]):
+            b = adj_bond[e]
+            if not intact[b]:
+                continue
+            w = adj_node[e]
+            sign = 1 if bonds[b, 0] == u else -1
+            if w == j:
+                same = True
+                for k in range(d):
+                    if image[u, k] + sign * shifts[b, k] != shifts[bond, k]:
+                        same = False
+                if same:
+                    found = True
+                    break
+            if hop[w] < 0:
+                hop[w] = h + 1
+                for k in range(d):
+                    image[w, k] = image[u, k] + sign * shifts[b, k]
+                queue[tail] = w
+                tail += 1
+    for k in range(tail):
+        hop[queue[k]] = -1
+    return found

@@ -21,6 +21,7 @@ from ..mechanics import bond_ratio, max_ratio, stress_tensor
 from ..minimize import FireOptions, relax
 from ..minimize.active import ActiveRegion, ActiveRegionOptions
 from ..minimize.fire import RelaxResult, Workspace
+from .connectivity import LocalRejoin
 from .loading import LOADINGS, make_loading
 from .records import BreakRecord, EndRecord, StepRecord
 
@@ -203,6 +204,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     ws = Workspace(network, frozen_dofs=loading.frozen_dofs)
     region_options = opts.active_region()
     active = ActiveRegion(network, region_options, ws) if region_options is not None else None
+    rejoined = LocalRejoin(network)
 
     def do_relax() -> RelaxResult:
         res = relax(st.positions, st.box, network, st.intact, fire, ws)
@@ -281,7 +283,8 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         while n_over > 0:
             st.intact[best] = False
             st.n_broken += 1
-            failed = not loading.spans(st.intact)
+            # the full check only when the bond's ends are not rejoined nearby
+            failed = not rejoined(st.intact, best) and not loading.spans(st.intact)
             if active is not None and not failed:
                 res = active.relax(st.positions, st.box, st.intact, best, fire)
                 st.relaxations += 1

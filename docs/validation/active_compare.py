@@ -1,0 +1,79 @@
+"""Active-region against global relaxation after breaks: the statistical
+comparison of issue 3, from the two committed campaign tables.
+
+    python docs/validation/active_compare.py > docs/validation/active/compare.md
+
+active_global.toml and active_region.toml share the campaign seed, so run k
+of each grid point is the same network with the same thresholds: the
+samples are paired.  For each p and observable: mean ± standard error of
+both ensembles, the two-sample Kolmogorov-Smirnov and Mann-Whitney p-values
+(the issue's two-sample tests), and the paired Wilcoxon signed-rank p-value;
+and the compute time of both campaigns.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+from scipy import stats
+
+HERE = Path(__file__).parent
+OBSERVABLES = ("sigma_c", "eps_p", "N_f", "eps_f", "delta_sigma_max", "W_f")
+
+
+def load(name):
+    t = pq.read_table(HERE / name / "runs.parquet").to_pydict()
+    rows = {}
+    for k in range(len(t["id"])):
+        if t["status"][k] != "completed":
+            continue
+        rows[(t["L"][k], t["p"][k], t["configuration"][k])] = {c: t[c][k] for c in t}
+    return rows
+
+
+def main():
+    g, a = load("active_global"), load("active_region")
+    keys = sorted(set(g) & set(a))
+    assert all(g[k]["seed"] == a[k]["seed"] for k in keys), "paired runs must share their seeds"
+    points = sorted({k[:2] for k in keys})
+    print("| L | p | observable | global (mean ± s.e.) | active region (mean ± s.e.) | KS p | Mann-Whitney p | paired Wilcoxon p |")
+    print("|---|---|---|---|---|---|---|---|")
+    pvals = []
+    for L, p in points:
+        ks = [k for k in keys if k[:2] == (L, p)]
+        for obs in OBSERVABLES:
+            x = np.array([g[k][obs] for k in ks], float)
+            y = np.array([a[k][obs] for k in ks], float)
+            ok = np.isfinite(x) & np.isfinite(y)
+            x, y = x[ok], y[ok]
+            if len(x) < 5:
+                continue
+            p_ks = stats.ks_2samp(x, y).pvalue
+            p_mw = stats.mannwhitneyu(x, y).pvalue
+            p_w = stats.wilcoxon(x, y).pvalue if np.any(x != y) else 1.0
+            pvals += [p_ks, p_mw]
+            se = lambda v: v.std(ddof=1) / math.sqrt(len(v))  # noqa: E731
+            print(f"| {L} | {p:g} | {obs} | {x.mean():.4g} ± {se(x):.2g} | {y.mean():.4g} ± {se(y):.2g} "
+                  f"| {p_ks:.2f} | {p_mw:.2f} | {p_w:.2f} |")
+    n_tests = len(pvals)
+    print(f"\n{len(keys)} paired runs ({', '.join(f'p = {p:g}: {sum(1 for k in keys if k[:2] == (L, p))}' for L, p in points)}); "
+          f"{n_tests} two-sample tests, smallest p-value {min(pvals):.3f} "
+          f"(Bonferroni threshold at 5 %: {0.05 / n_tests:.4f}); "
+          f"{sum(q < 0.05 for q in pvals)} below 0.05 (expected by chance: {0.05 * n_tests:.1f}).")
+    print()
+    print("| L | p | runs | global: wall s (sum) | active: wall s (sum) | time ratio | global: FIRE iterations | active: FIRE iterations |")
+    print("|---|---|---|---|---|---|---|---|")
+    for L, p in points:
+        ks = [k for k in keys if k[:2] == (L, p)]
+        tg = sum(g[k]["wall_seconds"] for k in ks)
+        ta = sum(a[k]["wall_seconds"] for k in ks)
+        ig = sum(g[k]["iterations"] for k in ks)
+        ia = sum(a[k]["iterations"] for k in ks)
+        print(f"| {L} | {p:g} | {len(ks)} | {tg:.0f} | {ta:.0f} | {tg / ta:.2f} | {ig} | {ia} |")
+
+
+if __name__ == "__main__":
+    main()
