@@ -145,6 +145,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-large", action="store_true", help="skip item 3 (L = 512)")
+    ap.add_argument("--only-large", action="store_true", help="run item 3 (L = 512) only")
     args = ap.parse_args()
     lammps_cls = load_lammps()
     rows = []
@@ -153,6 +154,8 @@ def main():
     rms2 = FireOptions(max_force_criterion=False, variant=2)
     tmp = Path(tempfile.mkdtemp())
 
+    if args.only_large:
+        return report(bench_active(lammps_cls, tmp, 64 if args.quick else 512, n_breaks=8), "compare_lammps_large.json")
     L1 = 64 if args.quick else 256
     net = build_network(NetworkSpec(size=L1, occupation=0.65, seed=1))
     data = write_lammps_data(tmp / "n.data", box=net.box, positions=net.positions, bonds=net.bonds)
@@ -213,12 +216,16 @@ def main():
     if not args.skip_large:
         rows += bench_active(lammps_cls, tmp, 64 if args.quick else 512, n_breaks=8)
 
+    report(rows, "compare_lammps.json")
+
+
+def report(rows, name):
     print()
     print("| benchmark | code | seconds | iterations | speed-up vs LAMMPS |")
     print("|---|---|---|---|---|")
-    for bench, name, t, it, sp in rows:
-        print(f"| {bench} | {name} | {t:.4g} | {it} | {sp:.2f}x |")
-    out = Path("benchmarks/results/compare_lammps.json")
+    for bench, code, t, it, sp in rows:
+        print(f"| {bench} | {code} | {t:.4g} | {it} | {sp:.2f}x |")
+    out = Path("benchmarks/results") / name
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps([dict(zip(("benchmark", "code", "seconds", "iterations", "speedup"), r)) for r in rows], indent=1))
 

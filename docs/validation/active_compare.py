@@ -70,8 +70,8 @@ def main():
         ks = [k for k in keys if k[:2] == (L, p)]
         tg = sum(g[k]["wall_seconds"] for k in ks)
         ta = sum(a[k]["wall_seconds"] for k in ks)
-        ig = sum(g[k]["iterations"] for k in ks)
-        ia = sum(a[k]["iterations"] for k in ks)
+        ig = int(sum(g[k]["iterations"] for k in ks))
+        ia = int(sum(a[k]["iterations"] for k in ks))
         print(f"| {L} | {p:g} | {len(ks)} | {tg:.0f} | {ta:.0f} | {tg / ta:.2f} | {ig} | {ia} |")
 
 

@@ -136,5 +136,6 @@ def _drive(parameters, network, options, state, steps, breaks, elapsed0, observe
             "wall_seconds": wall,
             "relaxations": state.relaxations,
             "iterations": state.iterations,
+            "local_relaxations": state.local_relaxations,
         },
     )

@@ -182,7 +182,7 @@ def _flat_row(summary: dict) -> dict:
     }
     for k, v in summary["observables"].items():
         row[k] = float(v) if v is not None else float("nan")
-    for k in ("wall_seconds", "relaxations", "iterations"):
+    for k in ("wall_seconds", "relaxations", "iterations", "local_relaxations"):
         row[k] = float(summary["timing"].get(k, float("nan")))
     return row
 

@@ -48,7 +48,7 @@ def write_checkpoint(path, *, parameters: dict, network: Network, steps: dict, b
                 s.create_dataset("secant", data=state.secant)
             scalars = {
                 "strain": state.strain, "n_broken": state.n_broken, "relaxations": state.relaxations,
-                "iterations": state.iterations, "started": state.started, "secant_step": state.secant_step,
+                "iterations": state.iterations, "local_relaxations": state.local_relaxations, "started": state.started, "secant_step": state.secant_step,
                 "onset": state.onset,
                 "end": None if state.end is None else [state.end.status, state.end.reason],
             }
@@ -77,7 +77,8 @@ def read_checkpoint(path):
                 box=np.ascontiguousarray(s["box"][()]),
                 intact=np.ascontiguousarray(s["intact"][()].astype(bool)),
                 strain=float(sc["strain"]), n_broken=int(sc["n_broken"]), relaxations=int(sc["relaxations"]),
-                iterations=int(sc["iterations"]), started=bool(sc["started"]), onset=sc["onset"],
+                iterations=int(sc["iterations"]), local_relaxations=int(sc.get("local_relaxations", 0)),
+                started=bool(sc["started"]), onset=sc["onset"],
                 secant=np.ascontiguousarray(s["secant"][()]) if "secant" in s else None,
                 secant_step=float(sc["secant_step"]),
                 end=None if sc["end"] is None else EndRecord(*sc["end"]),

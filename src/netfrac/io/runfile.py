@@ -11,7 +11,7 @@ Layout (format version 1; units are the paper's reduced units, mu = l0 = 1)::
     /records/breaks/     one dataset per BreakRecord field
     /final/              positions, box, intact (bool); attrs: strain
     /observables         attrs: the SPEC §6 observables
-    /timing              attrs: wall_seconds, relaxations, iterations
+    /timing              attrs: wall_seconds, relaxations, iterations, local_relaxations
 
 A file is written under a temporary name in the target folder and renamed
 when complete, so a killed run never leaves a file that looks finished; the

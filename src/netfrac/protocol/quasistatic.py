@@ -159,6 +159,8 @@ class ProtocolState:
     secant: np.ndarray | None = None
     secant_step: float = 0.0
     end: EndRecord | None = None
+    #: relaxations after breaks accepted on an active region alone (no global fallback)
+    local_relaxations: int = 0
 
     @classmethod
     def at_rest(cls, network) -> "ProtocolState":
@@ -286,7 +288,9 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             # the full check only when the bond's ends are not rejoined nearby
             failed = not rejoined(st.intact, best) and not loading.spans(st.intact)
             if active is not None and not failed:
+                fallbacks = active.stats.global_fallbacks
                 res = active.relax(st.positions, st.box, st.intact, best, fire)
+                st.local_relaxations += active.stats.global_fallbacks == fallbacks
                 st.relaxations += 1
                 st.iterations += res.iterations
             else:
