@@ -20,7 +20,10 @@ Euler, dt0 0.04, tmax 10 so dt_max 0.4, delaystep 5, dtgrow 1.1,
 dtshrink 0.5, alpha0 0.1, alphashrink 0.99, no half step back, dmax
 unlimited), ftol = F_RMS sqrt(N): LAMMPS checks the 2-norm of the whole
 force vector, i.e. the RMS force per node.  netfrac is run both with that
-criterion and with the paper's (RMS and largest node force).  Prints a
+criterion and with the paper's (RMS and largest node force); LAMMPS is
+also run with ``min_modify norm max`` (largest per-atom force below F_RMS,
+the paper's criterion: the max test implies the RMS one), and every
+speed-up is taken against LAMMPS under the same criterion.  Prints a
 table and writes benchmarks/results/compare_lammps.json.
 """
 
@@ -57,10 +60,13 @@ def load_lammps():
 
 
 class Lammps:
-    def __init__(self, lammps_cls, net, data_file, f_rms):
+    def __init__(self, lammps_cls, net, data_file, f_rms, norm="two"):
         self.lmp = lammps_cls(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         self.n = net.n_nodes
-        self.f_tol = float(f_rms * np.sqrt(net.n_nodes))
+        # "two": the 2-norm of the whole force vector (RMS criterion after
+        # scaling by sqrt(N)); "max": the largest per-atom force (the paper's
+        # max criterion, which implies the RMS one)
+        self.f_tol = float(f_rms * np.sqrt(net.n_nodes)) if norm == "two" else float(f_rms)
         for c in (
             "units lj", "dimension 2", "atom_style bond", "boundary p p p", "atom_modify map array",
             f"read_data {data_file}", "mass 1 1.0", "bond_style harmonic", "bond_coeff 1 0.5 1.0",
@@ -69,6 +75,7 @@ class Lammps:
             "timestep 0.04", "min_style fire",
             "min_modify integrator eulerimplicit tmax 10.0 tmin 0.0 delaystep 5 dtgrow 1.1 dtshrink 0.5 "
             "alpha0 0.1 alphashrink 0.99 halfstepback no dmax 100.0",
+            f"min_modify norm {norm}",
             "thermo 0",
         ):
             self.lmp.command(c)
@@ -124,21 +131,30 @@ def bench_active(lammps_cls, tmp, L, n_breaks, eps=0.02):
         results[name] = (statistics.median(times), statistics.median(its))
         if region:
             print(f"  active region: {region.stats}", flush=True)
-    lmp = Lammps(lammps_cls, net, data, 1e-5)
-    lmp.strain(eps)
-    lmp.relax()
-    times, its = [], []
-    for b in sequence:
-        i, j = net.bonds[b]
-        lmp.delete_bond(int(i), int(j))
-        t, it = lmp.relax()
-        times.append(t)
-        its.append(it)
-    lmp.lmp.close()
-    results["lammps"] = (statistics.median(times), statistics.median(its))
-    ref = results["lammps"][0]
-    return [(f"re-relax after a break, L={L}, {eps:.0%} strain (median of {n_breaks})", name, t, it, ref / t)
-            for name, (t, it) in results.items()]
+    for name, norm in (("lammps", "two"), ("lammps, max-force norm", "max")):
+        lmp = Lammps(lammps_cls, net, data, 1e-5, norm=norm)
+        lmp.strain(eps)
+        lmp.relax()
+        times, its = [], []
+        for b in sequence:
+            i, j = net.bonds[b]
+            lmp.delete_bond(int(i), int(j))
+            t, it = lmp.relax()
+            times.append(t)
+            its.append(it)
+        lmp.lmp.close()
+        results[name] = (statistics.median(times), statistics.median(its))
+    return same_criterion_rows(f"re-relax after a break, L={L}, {eps:.0%} strain (median of {n_breaks})", results)
+
+
+def same_criterion_rows(bench, results):
+    """Rows with speed-ups against LAMMPS under the same criterion: "RMS
+    only" against LAMMPS's 2-norm, "RMS and max" against its max-force norm."""
+    rows = []
+    for name, (t, it) in results.items():
+        ref = results["lammps" if ("RMS only" in name or name == "lammps") else "lammps, max-force norm"][0]
+        rows.append((bench, name, t, it, ref / t))
+    return rows
 
 
 def main():
@@ -163,18 +179,16 @@ def main():
     ws = Workspace(net)
     best = {}
     for rep in range(3):
-        lmp = Lammps(lammps_cls, net, data, 1e-5)
-        lmp.strain(0.05)
-        t, it = lmp.relax()
-        best["lammps"] = min(best.get("lammps", (np.inf, 0)), (t, it))
+        for lname, norm in (("lammps", "two"), ("lammps, max-force norm", "max")):
+            lmp = Lammps(lammps_cls, net, data, 1e-5, norm=norm)
+            lmp.strain(0.05)
+            best[lname] = min(best.get(lname, (np.inf, 0)), lmp.relax())
+            lmp.lmp.close()
         for name, opts in (("netfrac RMS only", rms), ("netfrac FIRE 2.0, RMS only", rms2),
                            ("netfrac RMS and max", full)):
             pos, box = strained(net)
             best[name] = min(best.get(name, (np.inf, 0)), netfrac_relax(net, pos, box, intact, ws, opts))
-        lmp.lmp.close()
-    ref = best["lammps"][0]
-    for name, (t, it) in best.items():
-        rows.append((f"relax from 5 % strain, L={L1}", name, t, it, ref / t))
+    rows += same_criterion_rows(f"relax from 5 % strain, L={L1}", best)
 
     L2 = 32 if args.quick else 128
     net = build_network(NetworkSpec(size=L2, occupation=0.65, seed=1))
@@ -197,21 +211,20 @@ def main():
         results[name] = (statistics.median(times), statistics.median(its))
         if name == "netfrac RMS only":
             sequence = seq
-    lmp = Lammps(lammps_cls, net, data, 1e-5)
-    lmp.strain(0.05)
-    lmp.relax()
-    times, its = [], []
-    for b in sequence:
-        i, j = net.bonds[b]
-        lmp.delete_bond(int(i), int(j))
-        t, it = lmp.relax()
-        times.append(t)
-        its.append(it)
-    lmp.lmp.close()
-    results["lammps"] = (statistics.median(times), statistics.median(its))
-    ref = results["lammps"][0]
-    for name, (t, it) in results.items():
-        rows.append((f"re-relax after a break, L={L2} (median of 20)", name, t, it, ref / t))
+    for lname, norm in (("lammps", "two"), ("lammps, max-force norm", "max")):
+        lmp = Lammps(lammps_cls, net, data, 1e-5, norm=norm)
+        lmp.strain(0.05)
+        lmp.relax()
+        times, its = [], []
+        for b in sequence:
+            i, j = net.bonds[b]
+            lmp.delete_bond(int(i), int(j))
+            t, it = lmp.relax()
+            times.append(t)
+            its.append(it)
+        lmp.lmp.close()
+        results[lname] = (statistics.median(times), statistics.median(its))
+    rows += same_criterion_rows(f"re-relax after a break, L={L2} (median of 20)", results)
 
     if not args.skip_large:
         rows += bench_active(lammps_cls, tmp, 64 if args.quick else 512, n_breaks=8)
