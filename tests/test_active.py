@@ -155,7 +155,8 @@ def test_a_region_over_the_fraction_is_exactly_a_global_relaxation(broken_state)
 @pytest.mark.parametrize("kw,parameter", [({"active_radius": -1}, "active-radius"),
                                           ({"active_radius": 2.5}, "active-radius"),
                                           ({"active_radius": 4, "active_far_force": 0.5}, "active-far-force"),
-                                          ({"active_radius": 4, "active_max_fraction": 0.0}, "active-max-fraction")])
+                                          ({"active_radius": 4, "active_max_fraction": 0.0}, "active-max-fraction"),
+                                          ({"active_far_force": float("nan")}, "active-far-force")])
 def test_bad_active_options_name_the_parameter(kw, parameter):
     with pytest.raises(ParameterError) as e:
         ProtocolOptions(**kw)

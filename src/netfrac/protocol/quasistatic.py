@@ -112,8 +112,9 @@ class ProtocolOptions:
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
         if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
             raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
-        if self.active_radius:
-            self.active_region()
+        # the region's other options are checked even while it is off
+        ActiveRegionOptions(radius=max(int(self.active_radius), 1), far_force=self.active_far_force,
+                            max_fraction=self.active_max_fraction)
 
     def active_region(self) -> ActiveRegionOptions | None:
         """The active-region options, or None for global relaxation after breaks."""
