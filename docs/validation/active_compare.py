@@ -3,9 +3,10 @@ comparison of issue 3, from the two committed campaign tables.
 
     python docs/validation/active_compare.py > docs/validation/active/compare.md
 
-active_global.toml and active_region.toml share the campaign seed, so run k
-of each grid point is the same network with the same thresholds: the
-samples are paired.  For each p and observable: mean ± standard error of
+active_global.toml and active_region.toml (L = 64), and active128_global.toml
+and active128_region.toml (L = 128), share their campaign seeds, so run k of
+each grid point is the same network with the same thresholds: the samples
+are paired.  For each p and observable: mean ± standard error of
 both ensembles, the two-sample Kolmogorov-Smirnov and Mann-Whitney p-values
 (the issue's two-sample tests), and the paired Wilcoxon signed-rank p-value;
 and the compute time of both campaigns.
@@ -34,8 +35,18 @@ def load(name):
     return rows
 
 
+PAIRS = (("active_global", "active_region"), ("active128_global", "active128_region"))
+
+
 def main():
-    g, a = load("active_global"), load("active_region")
+    for global_name, region_name in PAIRS:
+        if (HERE / global_name / "runs.parquet").is_file() and (HERE / region_name / "runs.parquet").is_file():
+            print(f"## {global_name} against {region_name}\n")
+            compare(load(global_name), load(region_name))
+            print()
+
+
+def compare(g, a):
     keys = sorted(set(g) & set(a))
     assert all(g[k]["seed"] == a[k]["seed"] for k in keys), "paired runs must share their seeds"
     points = sorted({k[:2] for k in keys})
@@ -64,15 +75,19 @@ def main():
           f"(Bonferroni threshold at 5 %: {0.05 / n_tests:.4f}); "
           f"{sum(q < 0.05 for q in pvals)} below 0.05 (expected by chance: {0.05 * n_tests:.1f}).")
     print()
-    print("| L | p | runs | global: wall s (sum) | active: wall s (sum) | time ratio | global: FIRE iterations | active: FIRE iterations |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| L | p | runs | global: wall s (sum) | active: wall s (sum) | time ratio | global: FIRE iterations "
+          "| active: FIRE iterations | breaks relaxed locally |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for L, p in points:
         ks = [k for k in keys if k[:2] == (L, p)]
         tg = sum(g[k]["wall_seconds"] for k in ks)
         ta = sum(a[k]["wall_seconds"] for k in ks)
         ig = int(sum(g[k]["iterations"] for k in ks))
         ia = int(sum(a[k]["iterations"] for k in ks))
-        print(f"| {L} | {p:g} | {len(ks)} | {tg:.0f} | {ta:.0f} | {tg / ta:.2f} | {ig} | {ia} |")
+        local = sum(a[k].get("local_relaxations", math.nan) for k in ks)
+        breaks = sum(a[k]["N_f"] for k in ks)
+        share = f"{local / breaks:.0%}" if math.isfinite(local) else "not recorded"
+        print(f"| {L} | {p:g} | {len(ks)} | {tg:.0f} | {ta:.0f} | {tg / ta:.2f} | {ig} | {ia} | {share} |")
 
 
 if __name__ == "__main__":
