@@ -131,6 +131,15 @@ def bench_active(lammps_cls, tmp, L, n_breaks, eps=0.02):
         results[name] = (statistics.median(times), statistics.median(its))
         if region:
             print(f"  active region: {region.stats}", flush=True)
+    results.update(lammps_rerelax(lammps_cls, net, data, eps, sequence))
+    return same_criterion_rows(f"re-relax after a break, L={L}, {eps:.0%} strain (median of {n_breaks})", results)
+
+
+def lammps_rerelax(lammps_cls, net, data, eps, sequence):
+    """Median seconds and iterations of LAMMPS re-relaxations after deleting
+    the bonds of ``sequence`` one at a time from a relaxed state at strain
+    ``eps``, under both LAMMPS criteria."""
+    results = {}
     for name, norm in (("lammps", "two"), ("lammps, max-force norm", "max")):
         lmp = Lammps(lammps_cls, net, data, 1e-5, norm=norm)
         lmp.strain(eps)
@@ -144,7 +153,7 @@ def bench_active(lammps_cls, tmp, L, n_breaks, eps=0.02):
             its.append(it)
         lmp.lmp.close()
         results[name] = (statistics.median(times), statistics.median(its))
-    return same_criterion_rows(f"re-relax after a break, L={L}, {eps:.0%} strain (median of {n_breaks})", results)
+    return results
 
 
 def same_criterion_rows(bench, results):
@@ -211,19 +220,7 @@ def main():
         results[name] = (statistics.median(times), statistics.median(its))
         if name == "netfrac RMS only":
             sequence = seq
-    for lname, norm in (("lammps", "two"), ("lammps, max-force norm", "max")):
-        lmp = Lammps(lammps_cls, net, data, 1e-5, norm=norm)
-        lmp.strain(0.05)
-        lmp.relax()
-        times, its = [], []
-        for b in sequence:
-            i, j = net.bonds[b]
-            lmp.delete_bond(int(i), int(j))
-            t, it = lmp.relax()
-            times.append(t)
-            its.append(it)
-        lmp.lmp.close()
-        results[lname] = (statistics.median(times), statistics.median(its))
+    results.update(lammps_rerelax(lammps_cls, net, data, 0.05, sequence))
     rows += same_criterion_rows(f"re-relax after a break, L={L2} (median of 20)", results)
 
     if not args.skip_large:
