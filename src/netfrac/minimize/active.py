@@ -26,7 +26,11 @@ than ``max_fraction`` of the nodes the whole network is relaxed by global
 FIRE instead.  The boundary residual falls as the region grows, so regions
 stop growing near the radius where T / (mu R) ~ far_force x F_RMS: measured
 at lambda = 0.03 and the default bound, 2000-3000 nodes (about 30 hops),
-so the method pays once the network is several times larger (L >= 128).  The
+more near p_iso and in long avalanches, when earlier regions' residuals add
+up in the RMS test.  Regions are therefore accepted only in networks several
+times larger (measured share of breaks: 1-2 % at L = 64, none at L = 128,
+69 % at L = 256, p = 0.65); a fallback still starts from a relaxed near
+field and costs 0.3-0.45 of a global relaxation from the broken state.  The
 protocol always relaxes globally after every strain step, which removes the
 residuals the accepted regions left.
 """
