@@ -137,7 +137,7 @@ def topologies():
 
 def compute_times():
     out = ["### Compute time (one core, sum of the runs' wall_seconds)\n"]
-    for name in ("fig1", "fig1_L64", "fig2", "fig3", "fig4", "figS2", "figS2_3d"):
+    for name in ("fig1", "fig1_L64", "fig1_L128", "fig2", "fig3", "fig4", "figS2", "figS2_3d"):
         path = HERE / name / "runs.parquet"
         if path.is_file():
             t = read_table(path)
@@ -150,6 +150,7 @@ def main():
     print(compute_times())
     print(fig1())
     print(fig1("fig1_L64"))
+    print(fig1("fig1_L128"))
     print(scaling("fig2", "Item 2: size scaling at lambda = 0.03"))
     print(scaling("fig3", "Item 3: abruptness with and without threshold disorder (p = 0.75, <lambda> = 0.1)"))
     print(scaling("fig4", "Item 4: tolerance F_RMS (p = 0.65, lambda = 0.03)"))
