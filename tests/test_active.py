@@ -85,10 +85,11 @@ def broken_state():
     return net, *strained_after_break(net, 0.005)
 
 
-def test_accepted_state_meets_the_documented_criterion(broken_state):
+@pytest.mark.parametrize("radius", [6, 2])
+def test_accepted_state_meets_the_documented_criterion(broken_state, radius):
     net, pos0, box, intact, bond = broken_state
     fire = FireOptions()
-    opts = ActiveRegionOptions(radius=6, far_force=10.0, max_fraction=0.9)
+    opts = ActiveRegionOptions(radius=radius, far_force=10.0, max_fraction=0.9)
     ar = ActiveRegion(net, opts, Workspace(net))
     pos = pos0.copy()
     res = ar.relax(pos, box, intact, bond, fire)
@@ -102,9 +103,15 @@ def test_accepted_state_meets_the_documented_criterion(broken_state):
     moved = np.flatnonzero((pos != pos0).any(axis=1))
     dist = hops_from(net, intact, net.bonds[bond])
     assert moved.size > 0 and moved.size <= ar.stats.region_nodes
-    assert dist[moved].max() <= opts.radius * (1 + ar.stats.grown) + 1
-    # moved nodes feel forces below F_RMS (FIRE's criterion on the region)
-    assert fn[moved].max() <= fire.f_rms * 1.0001 or ar.stats.grown > 0
+    # each growth round adds radius hops around nodes that fail the check;
+    # those are at most one hop outside the region (outside nodes do not
+    # move, so only a region neighbour changes an outside node's force)
+    assert dist[moved].max() <= opts.radius + ar.stats.grown * (opts.radius + 1)
+    # regions only grow, so every moved node is in the last region relaxed,
+    # whose nodes met FIRE's criterion with their exact (whole-network) forces
+    assert fn[moved].max() <= fire.f_rms * (1 + 1e-9)
+    if radius == 2:  # the small region must have grown for this case to test growth
+        assert ar.stats.grown > 0
 
 
 def test_region_error_against_the_exact_state_is_that_of_global_fire(broken_state):

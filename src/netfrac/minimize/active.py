@@ -58,7 +58,7 @@ class ActiveRegionOptions:
     max_fraction: beyond this fraction of the nodes, relax globally instead.
     """
 
-    radius: int = 32
+    radius: int = 16
     far_force: float = 10.0
     max_fraction: float = 0.25
 
