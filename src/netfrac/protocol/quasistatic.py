@@ -113,15 +113,17 @@ class ProtocolOptions:
         if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
             raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
         # the region's other options are checked even while it is off
-        ActiveRegionOptions(radius=max(int(self.active_radius), 1), far_force=self.active_far_force,
-                            max_fraction=self.active_max_fraction)
+        self._region_options(max(int(self.active_radius), 1))
+
+    def _region_options(self, radius: int) -> ActiveRegionOptions:
+        return ActiveRegionOptions(radius=radius, far_force=self.active_far_force,
+                                   max_fraction=self.active_max_fraction)
 
     def active_region(self) -> ActiveRegionOptions | None:
         """The active-region options, or None for global relaxation after breaks."""
         if not self.active_radius:
             return None
-        return ActiveRegionOptions(radius=int(self.active_radius), far_force=self.active_far_force,
-                                   max_fraction=self.active_max_fraction)
+        return self._region_options(int(self.active_radius))
 
     def to_dict(self) -> dict:
         d = asdict(self)
