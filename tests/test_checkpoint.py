@@ -1,11 +1,23 @@
-"""Checkpoint and resume: a resumed run equals its uninterrupted twin."""
+"""Checkpoint and resume: a resumed run equals its uninterrupted twin; the
+checkpoint carries every field of ProtocolState and refuses other schemas."""
 
+import dataclasses
+import json
+import math
+import types
+import typing
+
+import h5py
 import numpy as np
 import pytest
 
-from netfrac.io import checkpoint_path, read_checkpoint
+from netfrac import __version__
+from netfrac.errors import RunFileError
+from netfrac.io import checkpoint as checkpoint_module
+from netfrac.io import checkpoint_path, read_checkpoint, write_checkpoint
 from netfrac.network import NetworkSpec, ThresholdSpec
-from netfrac.protocol import BreakRecord, ProtocolOptions
+from netfrac.protocol import BreakRecord, EndRecord, ProtocolOptions, ProtocolState, StepRecord
+from netfrac.results import empty_columns
 from netfrac.simulation import Checkpointing, resume, simulate
 
 SPEC = NetworkSpec(size=12, occupation=0.7, seed=3, threshold=ThresholdSpec.uniform(0.02, 0.05))
@@ -101,3 +113,199 @@ def test_sigkill_during_a_cli_run_then_resume(tmp_path):
     # (a kill during a checkpoint write may leave a hidden temporary file; it
     # never carries a finished name)
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["killed.h5", "twin.h5"]
+
+
+# -- the checkpoint's state: every field of ProtocolState, generically --------
+
+
+@dataclasses.dataclass
+class GrownState(ProtocolState):
+    """ProtocolState with fields added later (the way peak_* were): the
+    checkpoint must carry them without naming them."""
+
+    extra_positions: np.ndarray | None = None
+    extra_intact: np.ndarray | None = None
+    extra_stress: float = -math.inf
+    extra_count: int = 0
+    extra_flag: bool = False
+    extra_end: EndRecord | None = None
+    extra_memory: dict | None = None
+
+
+def _unwrap(hint):
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        assert len(args) == 1, hint
+        hint = args[0]
+    return typing.get_origin(hint) or hint
+
+
+def non_default_state(cls, network):
+    """A state of ``cls`` whose every field differs from its default, built by
+    iterating its fields (so a new field is covered without naming it)."""
+    template = cls.at_rest(network)
+    hints = typing.get_type_hints(cls)
+    rng = np.random.default_rng(7)
+    spare_dtypes = iter([np.float64, np.bool_, np.int32, np.float32, np.int64, np.uint8] * 4)
+    values = {}
+    for i, f in enumerate(dataclasses.fields(cls)):
+        t = _unwrap(hints[f.name])
+        default = getattr(template, f.name)
+        if t is np.ndarray:
+            if default is None:
+                dt = np.dtype(next(spare_dtypes))
+                v = (rng.random((5, 3)) * 100).astype(dt)
+            elif default.dtype == bool:
+                v = ~default
+                v[::3] = True
+            else:
+                v = default + rng.normal(size=default.shape).astype(default.dtype)
+            if v.ndim >= 2:
+                v = np.asfortranarray(v)  # written from a non-C-contiguous array
+            values[f.name] = v
+            continue
+        if t is bool:
+            v = not default
+        elif t is int:
+            v = 2**40 + 17 * i + 1
+        elif t is float:
+            v = (i + 1) / 3 + (0.0 if default is None or not math.isfinite(default) else default)
+        elif t is dict:
+            v = {"hi": 0.1 + 1 / 3, "bond": 7 + i, "ratio": 1.25, "d_eps": 3e-5, "nested": [None, True, "x"]}
+        elif t is EndRecord:
+            v = EndRecord("stopped", f'r\u00e9ason "{f.name}" {i}')
+        else:
+            pytest.fail(f"{cls.__name__}.{f.name}: the test cannot build a non-default {hints[f.name]}; teach it")
+        assert v != default, f.name
+        values[f.name] = v
+    return cls(**values)
+
+
+def assert_same_state(a, b):
+    assert type(b) is type(a)
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert type(y) is np.ndarray, f.name
+            assert y.dtype == x.dtype and y.shape == x.shape, f.name
+            assert y.flags.c_contiguous and y.flags.writeable, f.name
+            assert np.array_equal(x, y), f.name
+        else:
+            assert type(y) is type(x), (f.name, type(x), type(y))
+            assert y == x, f.name
+
+
+def _write(path, network, state):
+    return write_checkpoint(path, parameters={"p": 1}, network=network, steps=empty_columns(StepRecord),
+                            breaks=empty_columns(BreakRecord), state=state, elapsed=1.5)
+
+
+@pytest.fixture
+def chain(make_chains):
+    return make_chains([2.0, 6.0], 4, 0.05)
+
+
+@pytest.mark.parametrize("cls", [ProtocolState, GrownState])
+def test_every_protocol_state_field_survives_a_round_trip(tmp_path, monkeypatch, chain, cls):
+    """Every field of ProtocolState (and of one grown by new fields of each
+    kind) comes back with its value and exact type: ints stay int, arrays keep
+    dtype and come back C-contiguous, -inf and unicode survive.
+
+    Catches: the writer skipping a field (e.g. ``if f.name == "secant":
+    continue`` in ``_write_state``); a field added to ProtocolState that the
+    checkpoint does not carry."""
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", cls)
+    state = non_default_state(cls, chain)
+    path = _write(tmp_path / "c.ckpt", chain, state)
+    parameters, network, _, _, back, elapsed = read_checkpoint(path)
+    assert_same_state(state, back)
+    assert (parameters, elapsed) == ({"p": 1}, 1.5)
+    assert np.array_equal(network.bonds, chain.bonds)
+
+
+@pytest.mark.parametrize("cls", [ProtocolState, GrownState])
+def test_ints_stay_ints_and_none_arrays_are_absent(tmp_path, monkeypatch, chain, cls):
+    """Optional fields left None come back None; a None array writes no
+    dataset and is recorded as None; int fields are read back as int.
+
+    Catches: decoding int fields as float (``if kind in ("float", "int"):
+    return float(value)`` in ``_decode``)."""
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", cls)
+    state = cls.at_rest(chain)
+    state.n_broken = 3
+    path = _write(tmp_path / "c.ckpt", chain, state)
+    back = read_checkpoint(path)[4]
+    assert_same_state(state, back)
+    none_arrays = [f.name for f in dataclasses.fields(cls) if getattr(state, f.name) is None
+                   and _unwrap(typing.get_type_hints(cls)[f.name]) is np.ndarray]
+    assert none_arrays
+    with h5py.File(path, "r") as f:
+        recorded = json.loads(f["state"].attrs["arrays"])
+        for name in none_arrays:
+            assert name not in f["state"] and recorded[name] is None
+    assert type(back.n_broken) is int and type(back.strain) is float
+
+
+def test_a_state_that_does_not_match_protocol_state_is_refused(tmp_path, monkeypatch, chain):
+    """A checkpoint with state fields this netfrac does not have, or lacking
+    some it has, is refused with a one-line message naming them.
+
+    Catches: a reader that ignores unknown stored fields (no comparison of the
+    stored and expected field sets in ``_read_state``)."""
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", GrownState)
+    grown = _write(tmp_path / "grown.ckpt", chain, non_default_state(GrownState, chain))
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", ProtocolState)
+    with pytest.raises(RunFileError, match="do not match") as exc:
+        read_checkpoint(grown)
+    assert "extra_stress" in str(exc.value) and "\n" not in str(exc.value)
+    plain = _write(tmp_path / "plain.ckpt", chain, ProtocolState.at_rest(chain))
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", GrownState)
+    with pytest.raises(RunFileError, match=r"missing \['extra_positions'"):
+        read_checkpoint(plain)
+
+
+def test_a_field_of_an_unsupported_type_fails_the_write(tmp_path, monkeypatch, chain):
+    """A field whose type the checkpoint cannot encode fails loudly, naming
+    it, and leaves no checkpoint behind.
+
+    Catches: silently skipping fields of unknown type (an ``else: continue``
+    in ``_state_fields`` instead of the TypeError)."""
+
+    @dataclasses.dataclass
+    class OddState(ProtocolState):
+        extra_complex: complex = 1j
+
+    monkeypatch.setattr(checkpoint_module, "ProtocolState", OddState)
+    with pytest.raises(TypeError, match="extra_complex"):
+        _write(tmp_path / "c.ckpt", chain, OddState.at_rest(chain))
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("written_by", ["0.0.9", None])
+def test_a_checkpoint_of_another_schema_version_is_refused(tmp_path, chain, written_by):
+    """The file records its schema version and the netfrac that wrote it; a
+    checkpoint of another schema version (or an unversioned one, from before
+    versions were recorded) is refused in one line naming the file and both
+    versions.
+
+    Catches: reading on without comparing the stored schema version (the
+    ``if schema != SCHEMA_VERSION`` check dropped from ``read_checkpoint``)."""
+    path = _write(tmp_path / "c.ckpt", chain, ProtocolState.at_rest(chain))
+    with h5py.File(path, "r") as f:
+        assert f.attrs["schema_version"] == checkpoint_module.SCHEMA_VERSION
+        assert f.attrs["netfrac_version"] == __version__
+    with h5py.File(path, "r+") as f:
+        if written_by is None:
+            del f.attrs["schema_version"], f.attrs["netfrac_version"]
+        else:
+            f.attrs["schema_version"] = checkpoint_module.SCHEMA_VERSION + 5
+            f.attrs["netfrac_version"] = written_by
+    with pytest.raises(RunFileError) as exc:
+        read_checkpoint(path)
+    msg = str(exc.value)
+    assert "\n" not in msg and str(path) in msg
+    stored = 1 if written_by is None else checkpoint_module.SCHEMA_VERSION + 5
+    assert f"schema version {stored} " in msg
+    assert f"reads schema version {checkpoint_module.SCHEMA_VERSION} only" in msg
+    assert f"netfrac {__version__}" in msg
+    assert (f"netfrac {written_by}" if written_by else "an earlier netfrac") in msg

@@ -6,16 +6,22 @@ more than d_eps_min when a step must be refined (two or more bonds over
 threshold, or the top one over by more than ``max_overshoot``).
 
 - :class:`DecadeRefinement` is SPEC §5 literally: undo the step and divide
-  d_eps by 10, down to d_eps_min; a refined step stays refined until the next
-  break, so the onset is approached from below without repeating failed
-  base-size tries.
+  d_eps by 10, never below d_eps_min (the last division is clamped to
+  d_eps_min when base / d_eps_min is not a power of 10); a refined step stays
+  refined until the next break, so the onset is approached from below
+  without repeating failed base-size tries.
 - :class:`Bracketing` keeps the bracket [lo, hi] between the last accepted
   strain (no bond over) and the smallest rejected one, and tries the strain
   where the top bond's ratio, interpolated linearly between lo and hi,
   reaches 1 (aimed a quarter of d_eps_min below, and safeguarded so the
   bracket always shrinks).  It stops at the same place as the decade rule,
   a crossing less than d_eps_min above an accepted strain, in typically two
-  or three tries instead of ten to twenty.
+  or three tries instead of ten to twenty.  A bracket the accepted strain
+  has reached or passed without a break (the rejected try's crossing did not
+  recur on the way up, e.g. a relaxation that ended in a slightly different
+  minimum) is stale: it is dropped and the step returns to the base, since
+  nothing is known to cross ahead any more; the next crossing is bracketed
+  afresh, so the onset is still located to within d_eps_min.
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ class DecadeRefinement(_Onset):
         return self.state["d_eps"]
 
     def rejected(self, lo: float, hi: float, bond: int, ratio: float) -> None:
-        self.state["d_eps"] /= 10.0
+        self.state["d_eps"] = max(self.state["d_eps"] / 10.0, self.minimum)
 
     def avalanche(self) -> None:
         self.state["d_eps"] = self.base
@@ -64,6 +70,11 @@ class Bracketing(_Onset):
         """Step from the accepted strain ``strain``; ``ratio_at(bond)`` gives
         a bond's ratio in the current (accepted) state."""
         st = self.state
+        if st["hi"] is not None and strain >= st["hi"]:
+            # stale: the strain reached the rejected try's strain without a
+            # break, so the bracket no longer holds an onset; without this the
+            # step would stay at d_eps_min (width <= 0) until the next break
+            st.update(self.initial_state())
         if st["hi"] is None:
             return self.base
         lo, hi, m = strain, st["hi"], self.minimum

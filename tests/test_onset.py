@@ -1,0 +1,155 @@
+"""The onset locators (netfrac.protocol.onset) at their corners: a stale
+bracket, and decade refinement when base / d_eps_min is not a power of 10."""
+
+import numpy as np
+import pytest
+
+from netfrac.protocol import BreakRecord, ProtocolOptions, ProtocolState, StepRecord, quasistatic
+from netfrac.protocol.onset import STEP_SLACK, Bracketing, DecadeRefinement
+
+from conftest import bond_id
+
+BASE, MIN = 1e-3, 1e-5
+
+
+def drive(locator, ratio_of, ratio_at_try=None):
+    """The protocol's stepping loop (quasistatic, SPEC §5) up to the first
+    break, with the mechanics replaced by ``ratio_of(strain)``, the top
+    bond's ratio in the relaxed state at a strain; ``ratio_at_try`` (default:
+    the same) gives it at a try, once per try, so that it may depend on the
+    path.  Returns the accepted strains and the (last accepted, break) strain
+    pair."""
+    ratio_at_try = ratio_at_try or ratio_of
+    strain, accepted = 0.0, [0.0]
+    for _ in range(100_000):
+        d = locator.next_step(strain, lambda bond: ratio_of(strain))
+        assert d >= MIN * (1 - STEP_SLACK)
+        new = strain + d
+        r = ratio_at_try(new)
+        if r > 1.0 and locator.may_refine(d):
+            locator.rejected(strain, new, 0, r)
+            continue
+        accepted.append(new)
+        if r > 1.0:
+            return np.array(accepted), (strain, new)
+        strain = new
+    raise AssertionError("the locator never got there")
+
+
+def test_bracket_passed_without_a_break_returns_to_the_base_step():
+    """A bracket whose upper end the accepted strain has reached or passed
+    (its crossing did not recur) is dropped: the next step is the base step,
+    not d_eps_min.
+
+    Catches: no stale-bracket reset in ``Bracketing.next_step`` (width <= 0
+    then returns d_eps_min until the next break)."""
+    for strain in (0.011, 0.011 + 0.3 * MIN, 0.013):
+        b = Bracketing(BASE, MIN)
+        b.rejected(0.010, 0.011, 4, 1.3)
+        assert b.next_step(strain, lambda bond: 0.9) == BASE
+        assert b.state["hi"] is None
+
+
+def test_bracket_still_forces_small_steps_below_its_upper_end():
+    """While the accepted strain is below the rejected one, the bracket holds:
+    within 2 d_eps_min of it the step is d_eps_min, so a known crossing is
+    never jumped over by more than d_eps_min.
+
+    Catches: dropping the bracket too early, as soon as a d_eps_min step
+    would reach it (``strain + self.minimum >= st["hi"]`` as the stale test)."""
+    for strain in (0.011 - 1.5 * MIN, 0.011 - 0.5 * MIN, 0.011 - 1e-12):
+        b = Bracketing(BASE, MIN)
+        b.rejected(0.010, 0.011, 4, 1.3)
+        assert b.next_step(strain, lambda bond: 0.99) == MIN
+        assert b.state["hi"] == 0.011
+
+
+def test_a_crossing_that_does_not_recur_costs_no_run_of_tiny_steps():
+    """A try at ~0.011 sees a bond over threshold that is not over on the
+    way up (a path-dependent relaxation); the real onset is at 0.02.  After
+    the strain passes the stale bracket the steps return to the base, and
+    the real onset is still located to within d_eps_min, from below.
+
+    Catches: no stale-bracket reset in ``Bracketing.next_step`` (about 900
+    steps of d_eps_min from 0.011 to the onset)."""
+    eps_c = 0.0203
+    ghost = {"left": 1}
+
+    def ratio_of(eps):
+        return eps / eps_c
+
+    def ratio_at_try(eps):
+        if 0.0105 < eps < 0.0115 and ghost["left"]:
+            ghost["left"] -= 1
+            return 1.3
+        return ratio_of(eps)
+
+    accepted, (lo, at) = drive(Bracketing(BASE, MIN), ratio_of, ratio_at_try)
+    assert not ghost["left"]  # the ghost crossing was seen (and rejected)
+    assert eps_c <= at <= lo + MIN * (1 + STEP_SLACK)
+    between = np.diff(accepted[(accepted >= 0.0112) & (accepted <= 0.0192)])
+    assert len(between) >= 6 and np.allclose(between, BASE, rtol=1e-9, atol=0)
+    assert len(accepted) < 40
+
+
+def test_quasistatic_drops_a_stale_bracket(make_chains):
+    """The protocol itself: a state whose bracket lies below its strain (as
+    after a rejected try whose crossing did not recur) strains on in base
+    steps.
+
+    Catches: no stale-bracket reset in ``Bracketing.next_step`` (1000 steps
+    of d_eps_min from 0.01 to 0.02 on this chain)."""
+    net = make_chains([2.0], 4, 0.05)
+    state = ProtocolState.at_rest(net)
+    for _ in quasistatic(net, ProtocolOptions(max_strain=0.01), state):
+        pass
+    assert state.strain == pytest.approx(0.01) and state.onset["hi"] is None
+    state.onset.update(hi=0.005, bond=0, ratio=1.3)
+    records = list(quasistatic(net, ProtocolOptions(max_strain=0.02), state))
+    strains = [r.strain for r in records if isinstance(r, StepRecord)]
+    assert not any(isinstance(r, BreakRecord) for r in records)
+    assert len(strains) == 10
+    assert np.allclose(np.diff([0.01, *strains]), BASE, rtol=1e-6, atol=0)
+    assert state.onset["hi"] is None
+
+
+def test_decade_refinement_is_clamped_to_the_minimum_step():
+    """base 1e-3, d_eps_min 3e-5: 1e-3 -> 1e-4 -> 3e-5 (not 1e-5), where it
+    stops refining; with a power-of-10 ratio the decades are unchanged.
+
+    Catches: the clamp dropped from ``DecadeRefinement.rejected``
+    (``d_eps /= 10``)."""
+    d = DecadeRefinement(1e-3, 3e-5)
+    seen = [d.next_step(0.0, None)]
+    while d.may_refine(seen[-1]):
+        d.rejected(0.0, seen[-1], 0, 1.5)
+        seen.append(d.next_step(0.0, None))
+    assert seen == [1e-3, 1e-4, 3e-5]
+    d = DecadeRefinement(BASE, MIN)
+    d.rejected(0.0, BASE, 0, 1.5)
+    d.rejected(0.0, BASE / 10, 0, 1.5)
+    assert d.next_step(0.0, None) == 1e-5 and not d.may_refine(1e-5)
+    d.avalanche()
+    assert d.next_step(0.0, None) == BASE
+
+
+def test_decade_protocol_never_steps_below_the_minimum(make_chains):
+    """The protocol with onset="decade", base 1e-3 and d_eps_min 3e-5 on two
+    chains: no accepted step is smaller than d_eps_min, the refined steps are
+    exactly d_eps_min, and each onset is located to within it.
+
+    Catches: the clamp dropped from ``DecadeRefinement.rejected`` (refined
+    steps of 1e-5)."""
+    lam = np.full(8, 0.5)
+    lam[1], lam[6] = 0.030035, 0.030275
+    net = make_chains([2.0, 6.0], 4, lam)
+    opts = ProtocolOptions(onset="decade", strain_step=1e-3, min_strain_step=3e-5)
+    records = list(quasistatic(net, opts))
+    breaks = [r for r in records if isinstance(r, BreakRecord)]
+    strains = np.array([r.strain for r in records if isinstance(r, StepRecord)])
+    assert [b.bond for b in breaks] == [bond_id(net, 1), bond_id(net, 6)]
+    sizes = np.diff(np.unique(strains))
+    assert sizes.min() == pytest.approx(3e-5, rel=1e-6)
+    assert sizes.min() >= 3e-5 * (1 - 1e-6)
+    for b, lam_b in zip(breaks, (lam[1], lam[6])):
+        assert lam_b <= b.strain <= lam_b + 3e-5 * (1 + 1e-6)
