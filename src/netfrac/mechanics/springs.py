@@ -15,12 +15,18 @@ Conventions (the paper's, reduced units mu = l0 = 1):
   with V the current box volume and r_ij the bond vector through the stored
   image shift; sigma = sigma_yy under uniaxial load.  Positive in tension.
   (The standard virial stress is d times this.)
+
+Every public function checks its arrays once per call (shape, dtype and
+C-contiguity against the network: positions (N, d) float64, box (d, d)
+float64, intact (M,) bool, ``out`` where given) and raises ValueError naming
+the argument; the kernels themselves do no bounds checks.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .._checks import F64, check_array, check_bond, check_state
 from . import _kernels
 
 #: Axis of the uniaxial load (y); the one definition, used by the protocol too.
@@ -28,6 +34,7 @@ LOAD_AXIS = 1
 
 
 def _args(positions, box, network, intact):
+    check_state(positions, box, network, intact)
     return positions, box, network.bonds, network.shifts, network.rest_length, intact
 
 
@@ -38,17 +45,27 @@ def energy(positions, box, network, intact) -> float:
 
 def energy_forces(positions, box, network, intact, out=None):
     """Energy and node forces F_i = -dH/dx_i; returns ``(H, forces)``."""
+    check_state(positions, box, network, intact)
     if out is None:
         out = np.empty_like(positions)
-    e = _kernels.energy_forces(*_args(positions, box, network, intact), out)
+    else:
+        check_array("out", out, positions.shape, F64)
+    return _energy_forces(positions, box, network, intact, out)
+
+
+def _energy_forces(positions, box, network, intact, out):
+    """:func:`energy_forces` without the argument checks (for loops whose
+    caller checked once)."""
+    e = _kernels.energy_forces(positions, box, network.bonds, network.shifts, network.rest_length, intact, out)
     return float(e), out
 
 
 def stress_tensor(positions, box, network, intact) -> np.ndarray:
     """The (d, d) stress in the paper's convention, (1 / d V) sum t r_a r_b / l."""
+    args = _args(positions, box, network, intact)
     d = box.shape[0]
     volume = abs(np.linalg.det(box))
-    return _kernels.virial_sum(*_args(positions, box, network, intact)) / (d * volume)
+    return _kernels.virial_sum(*args) / (d * volume)
 
 
 def stress(positions, box, network, intact, axis: int = LOAD_AXIS) -> float:
@@ -58,14 +75,18 @@ def stress(positions, box, network, intact, axis: int = LOAD_AXIS) -> float:
 
 def bond_strains(positions, box, network, intact, out=None) -> np.ndarray:
     """Bond strains s_i = (l_i - l0) / l0 (-inf for broken bonds)."""
+    args = _args(positions, box, network, intact)
     if out is None:
         out = np.empty(network.N_in)
-    _kernels.bond_strains(*_args(positions, box, network, intact), out)
+    else:
+        check_array("out", out, (network.N_in,), F64)
+    _kernels.bond_strains(*args, out)
     return out
 
 
 def max_ratio(positions, box, network, intact) -> tuple[int, float, int]:
     """``(bond, r_max, n_over)`` for r_i = s_i / lambda_i (see ``_kernels.max_ratio``)."""
+    check_state(positions, box, network, intact)
     b, r, n = _kernels.max_ratio(
         positions, box, network.bonds, network.shifts, network.rest_length, network.threshold, intact
     )
@@ -74,6 +95,8 @@ def max_ratio(positions, box, network, intact) -> tuple[int, float, int]:
 
 def bond_ratio(positions, box, network, bond: int) -> float:
     """Strain/threshold ratio r = (l - l0) / (l0 lambda) of one bond."""
+    check_state(positions, box, network)
+    bond = check_bond("bond", bond, network.N_in)
     i, j = network.bonds[bond]
     r = positions[j] + box @ network.shifts[bond].astype(np.float64) - positions[i]
     l0 = network.rest_length[bond]

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._checks import check_bond, check_state
 from ..errors import ParameterError
 from ..mechanics import energy_forces
 from . import _active, _fire
@@ -92,6 +93,8 @@ class ActiveRegion:
     """
 
     def __init__(self, network, options: ActiveRegionOptions, workspace: Workspace):
+        if workspace.network is not network:
+            raise ValueError("workspace: built for another Network object than the region's")
         self.network = network
         self.options = options
         self.workspace = workspace
@@ -156,6 +159,8 @@ class ActiveRegion:
         ``rms_force`` and ``max_force`` are the whole network's.
         """
         net = self.network
+        check_state(positions, box, net, intact)
+        broken_bond = check_bond("broken_bond", broken_bond, net.N_in)
         o = self.options
         n = net.n_nodes
         self.stats.relaxations += 1

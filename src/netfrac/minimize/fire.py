@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .._checks import check_state
 from ..errors import ParameterError
 from . import _fire
 
@@ -64,8 +65,12 @@ class FireOptions:
             raise ParameterError("fire", "need f_inc > 1, 0 < f_dec < 1, 0 < alpha_start < 1, 0 < f_alpha <= 1")
         if self.variant not in (1, 2):
             raise ParameterError("fire-variant", f"must be 1 or 2 (got {self.variant})")
-        if self.max_iter < 1 or self.n_min < 0:
+        if not self.max_iter >= 1:
             raise ParameterError("max-iter", f"must be positive (got {self.max_iter})")
+        if not self.n_min >= 0:
+            raise ParameterError("n-min", f"must be non-negative (got {self.n_min})")
+        if not (math.isfinite(self.dt_min) and self.dt_min >= 0):
+            raise ParameterError("dt-min", f"must be non-negative and finite (got {self.dt_min})")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -92,8 +97,9 @@ def largest_hessian_eigenvalue(positions, box, network, intact, *, iterations: i
     For unit springs it is about 6 (p = 1: 6.0, p = 0.65: 5.65), so the
     semi-implicit Euler step is stable below 2 / sqrt(6) ~ 0.82.
     """
-    from ..mechanics import energy_forces
+    from ..mechanics.springs import _energy_forces
 
+    check_state(positions, box, network, intact)
     rng = np.random.default_rng(seed)
     v = rng.standard_normal(positions.shape)
     v /= np.linalg.norm(v)
@@ -102,8 +108,8 @@ def largest_hessian_eigenvalue(positions, box, network, intact, *, iterations: i
     f_minus = np.empty_like(positions)
     lam = 0.0
     for _ in range(iterations):
-        energy_forces(positions + h * v, box, network, intact, f_plus)
-        energy_forces(positions - h * v, box, network, intact, f_minus)
+        _energy_forces(positions + h * v, box, network, intact, f_plus)
+        _energy_forces(positions - h * v, box, network, intact, f_minus)
         hv = -(f_plus - f_minus) / (2 * h)
         lam = float(np.vdot(v, hv))
         norm = np.linalg.norm(hv)
@@ -124,12 +130,25 @@ def stable_dt_max(positions, box, network, intact, *, safety: float = 0.5) -> fl
 class Workspace:
     """Work arrays of one network, reused across relaxations (no allocation
     per relaxation): velocities, forces, the inverse rest lengths 1/l0 the
-    force kernel multiplies by, and the coordinates held fixed (walls)."""
+    force kernel multiplies by, and the coordinates held fixed (walls).
+
+    A workspace belongs to the one :class:`~netfrac.network.Network` object it
+    was built for: :func:`relax` refuses it for any other network (its
+    frozen coordinates would otherwise be silently dropped or misapplied).
+    """
 
     def __init__(self, network, frozen_dofs=None):
         self.network = network
         #: flat coordinate indices (node * d + axis) the minimizer keeps fixed
         self.frozen_dofs = np.zeros(0, np.int64) if frozen_dofs is None else np.ascontiguousarray(frozen_dofs, np.int64)
+        n_dofs = network.n_nodes * network.dim
+        if self.frozen_dofs.ndim != 1 or (
+            self.frozen_dofs.size and not (0 <= self.frozen_dofs.min() and self.frozen_dofs.max() < n_dofs)
+        ):
+            raise ValueError(
+                f"frozen_dofs: expected flat coordinate indices in [0, {n_dofs}) (node * d + axis), "
+                f"got {self.frozen_dofs.size} entries of shape {self.frozen_dofs.shape}"
+            )
         self.velocities = np.zeros((network.n_nodes, network.dim))
         self.forces = np.zeros((network.n_nodes, network.dim))
         self.inv_rest = 1.0 / network.rest_length
@@ -139,9 +158,18 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
     """Minimize the energy with FIRE; ``positions`` are updated in place.
 
     Each call starts from rest (zero velocities, dt = dt0, alpha = alpha_start).
+    ``workspace`` (optional; it carries the frozen coordinates) must have been
+    built for this very ``network`` object; ValueError otherwise, as for
+    arrays of the wrong shape, dtype or layout.
     """
-    if workspace is None or workspace.network is not network:
+    check_state(positions, box, network, intact)
+    if workspace is None:
         workspace = Workspace(network)
+    elif workspace.network is not network:
+        raise ValueError(
+            "workspace: built for another Network object; build Workspace(network, frozen_dofs) "
+            "for the network being relaxed (its frozen coordinates would be lost)"
+        )
     o = options
     status, it, e, rms, fmax = _fire.fire_relax(
         positions, box, network.bonds, network.shifts, network.rest_length, workspace.inv_rest, intact,

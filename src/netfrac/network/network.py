@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 
 import numpy as np
@@ -38,6 +38,13 @@ class Network:
     order.  Only the bonds kept by the dilution are stored (removed bonds cost no
     memory traffic).  ``lattice`` and ``n_lattice_bonds`` (N_max) describe
     where the network came from; ``N_in`` is the number of bonds at rest.
+
+    The box is upper triangular (LAMMPS convention: its columns are the box
+    vectors, so the strictly lower triangle is zero) and every threshold is
+    positive and finite; ValueError otherwise.  Two networks are equal when
+    all their arrays are equal (``np.array_equal``) and their attributes
+    (``lattice``, ``size``, ``z_max``, ``n_lattice_bonds``, ``boundary``;
+    not ``metadata``) are; the hash is consistent with that equality.
     """
 
     box: np.ndarray
@@ -69,9 +76,50 @@ class Network:
                     f"network array of shape {arr.shape} / {arr.dtype} does not match {shape} / {np.dtype(dtype)}"
                 )
 
+        if np.any(np.tril(self.box, -1) != 0):
+            raise ValueError(
+                f"box: must be upper triangular (columns are the box vectors, LAMMPS convention), "
+                f"got {self.box.tolist()}"
+            )
+        t = self.threshold
+        bad = ~((t > 0) & (t < np.inf))
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"threshold: every rupture threshold must be positive and finite; "
+                f"{int(bad.sum())} of {t.size} are not (bond {k}: {t[k]})"
+            )
+
         i, j = self.bonds[:, 0], self.bonds[:, 1]
         if self.N_in and (np.any(i >= j) or np.any(np.diff(i) < 0) or i[0] < 0 or j.max() >= self.n_nodes):
             raise ValueError("bonds must be in canonical order (i < j, sorted by i); see canonical_bond_order")
+
+    def __eq__(self, other):
+        if other is self:
+            return True
+        if type(other) is not type(self):
+            return NotImplemented
+        for f in fields(self):
+            if not f.compare:
+                continue
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    def __hash__(self):
+        # consistent with __eq__: equal networks have equal attributes,
+        # shapes and (same shape, same summation order) equal sums; the
+        # thresholds are positive and finite, so no -0.0 or NaN can differ
+        return hash((
+            self.lattice, self.size, self.z_max, self.n_lattice_bonds, self.boundary,
+            self.box.shape, self.positions.shape, self.bonds.shape,
+            int(self.bonds.sum(dtype=np.int64)), int(self.shifts.sum(dtype=np.int64)),
+            float(self.threshold.sum()),
+        ))
 
     @cached_property
     def bond_start(self) -> np.ndarray:
