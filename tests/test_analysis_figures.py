@@ -212,7 +212,7 @@ def runs(campaign, stats):
 
 def test_stress_strain_curves_one_run_and_several_L(runs):
     ax = plot_stress_strain(runs[0]).axes[0]
-    assert ax.get_xlabel() == r"strain $\epsilon$" and ax.get_ylabel() == r"stress $\sigma$ (reduced units)"
+    assert ax.get_xlabel() == r"strain $\epsilon$" and ax.get_ylabel() == r"stress $\sigma$ (reduced units, $(1/dV)\sum f r$)"
     ax = plot_stress_strain_runs(runs[::-1]).axes[0]
     assert len(ax.lines) == len(SIZES)
     assert [t.get_text() for t in ax.get_legend().get_texts()] == [f"L = {L}" for L in SIZES]

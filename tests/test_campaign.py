@@ -13,6 +13,7 @@ import pytest
 
 import netfrac.simulation
 from netfrac.campaign import CampaignSpecError, campaign_status, collect, parse_spec, plan, run_campaign
+from netfrac.campaign.spec import run_id_v1
 
 SPEC = """
 [campaign]
@@ -77,7 +78,19 @@ def test_missing_grid_and_bad_protocol_option():
         parse_spec(SPEC + "\n[protocol]\nwarp = 1.0\n")
 
 
-GOLDEN = {  # (id, L, seed, configuration, lambda) for SPEC; regenerate only on purpose
+GOLDEN = {  # (id, L, seed, configuration, lambda) for SPEC under ID_SCHEMA 2; regenerate only on purpose
+    ("a42c19b92185260e", 16, 3881725730499325706, 0, 0.03),
+    ("005f5e0b6eb06623", 16, 3881725730499325706, 0, 0.1),
+    ("e112e48b51a674a1", 16, 3001075583988175791, 1, 0.03),
+    ("ba73eee617ddc86e", 16, 3001075583988175791, 1, 0.1),
+    ("84e19a4357dac59a", 8, 8666238917132067466, 0, 0.03),
+    ("31ad7ef455a586da", 8, 8666238917132067466, 0, 0.1),
+    ("d095d504d86176c7", 8, 4616961151626317270, 1, 0.03),
+    ("f64d7cf7c51c59a2", 8, 4616961151626317270, 1, 0.1),
+}
+#: the ids the same runs had under schema 1 (before every option was hashed):
+#: the seeds are the same, so ``campaign migrate`` can map one to the other
+GOLDEN_V1 = {
     ("3d46cdb99421b409", 16, 3881725730499325706, 0, 0.03),
     ("cc55a30d70bd5d63", 16, 3881725730499325706, 0, 0.1),
     ("a00309ca50674d2e", 16, 3001075583988175791, 1, 0.03),
@@ -87,6 +100,16 @@ GOLDEN = {  # (id, L, seed, configuration, lambda) for SPEC; regenerate only on 
     ("c8a5fec9feb4f4cf", 8, 4616961151626317270, 1, 0.03),
     ("fc6866e95e133a45", 8, 4616961151626317270, 1, 0.1),
 }
+
+
+def test_schema_1_ids_are_reproduced_for_migration():
+    """Catches: a change to ``run_seed``'s key (e.g. dropping the fixed
+    boundary slot) or to ``run_id_v1``, which would make every campaign
+    folder made before ID_SCHEMA 2 unmigratable (seeds and old ids differ)."""
+    tasks = plan(parse_spec(SPEC))
+    got = {(run_id_v1(t.spec, t.options), t.spec.size, t.spec.seed, t.configuration, t.spec.threshold.value)
+           for t in tasks}
+    assert got == GOLDEN_V1
 
 
 def test_golden_ids_and_seeds_and_stability_under_extension():

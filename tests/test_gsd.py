@@ -37,12 +37,18 @@ def sheared():
 def test_peak_state_is_the_relaxed_state_at_eps_p_with_N_p_bonds_broken(result):
     obs = result.observables
     st = network_state(result, "peak")
-    assert st.relaxed and st.strain == obs["eps_p"]
+    assert st.relaxed and st.exact and st.strain == obs["eps_p"] and st.stress == obs["sigma_c"]
     assert st.n_broken == obs["N_p"] == result.network.N_in - st.intact.sum()
     assert not st.intact[result.breaks["bond"][: int(obs["N_p"])]].any()
-    # one relaxation from the affine map lands on the peak stress of the run
-    assert st.stress == pytest.approx(obs["sigma_c"], rel=1e-2)
-    affine = network_state(result, "peak", relax=False)
+    # a run file without the peak state (format 1): rebuilt, one relaxation
+    # from the affine map lands near the peak stress of the run
+    from dataclasses import replace
+
+    old = replace(result, peak=None)
+    rebuilt = network_state(old, "peak")
+    assert not rebuilt.exact and rebuilt.n_broken == obs["N_p"]
+    assert rebuilt.stress == pytest.approx(obs["sigma_c"], rel=1e-2)
+    affine = network_state(old, "peak", relax=False)
     assert not affine.relaxed and affine.stress > 1.5 * obs["sigma_c"]
     final = network_state(result, "final")
     assert final.n_broken == obs["N_f"] and final.strain == result.final_strain

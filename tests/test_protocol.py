@@ -140,10 +140,16 @@ def test_non_convergence_fails_the_run_loudly(make_network):
     assert res.status == "failed" and "did not converge" in res.reason
 
 
-def test_non_spanning_network_fails_at_rest():
+def test_non_spanning_network_has_its_own_status_and_no_observables():
+    """Catches: ending a network that never spanned with status "completed"
+    (it was then pooled as N_f = 0, sigma_c = 0), or computing its
+    observables from the single rest record."""
     res = simulate(NetworkSpec(size=16, occupation=0.2, seed=0))
-    assert res.status == "completed" and "at rest" in res.reason
-    assert res.observables["N_f"] == 0 and res.observables["eps_f"] == 0.0
+    assert res.status == "not_spanning" and "at rest" in res.reason
+    assert res.breaks["bond"].size == 0
+    assert res.observables["N_in"] == res.network.N_in
+    for k in ("sigma_c", "N_f", "n_f", "eps_f", "eps_p", "W_f", "delta_sigma_max"):
+        assert math.isnan(res.observables[k]), k
 
 
 def test_same_parameters_and_seed_give_identical_records():

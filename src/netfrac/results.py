@@ -9,7 +9,14 @@ import numpy as np
 from .network import Network
 from .protocol.records import BreakRecord, StepRecord, columns
 
-STATUSES = ("completed", "stopped", "failed")
+#: How a run ended (the ``status`` of its EndRecord and run file):
+#: "completed": the network failed (no cluster spans the loading direction
+#: any more) -- the only status whose failure observables exist;
+#: "not_spanning": the network did not span the loading direction at rest,
+#: so it was never loaded and never broke (no observable is defined);
+#: "stopped": a stop option (max_strain, max_breaks) ended it first;
+#: "failed": the simulation could not go on (a relaxation did not converge).
+STATUSES = ("completed", "not_spanning", "stopped", "failed")
 
 
 def records_to_columns(records: list, cls) -> dict[str, np.ndarray]:
@@ -36,7 +43,11 @@ class RunResult:
     breaks:      per-break columns (see :class:`~netfrac.protocol.BreakRecord`).
     final_positions, final_box, final_intact, final_strain: last state.
     observables: SPEC §6 observables (see :mod:`netfrac.observables`).
-    status, reason: "completed" / "stopped" / "failed" and why.
+    status, reason: one of :data:`STATUSES` and why.
+    peak: the relaxed state of largest stress exactly as the run had it
+        (keys positions, box, intact, strain, stress; see
+        :meth:`netfrac.protocol.ProtocolState.note_relaxed`), or None for run
+        files written before it was kept.
     """
 
     parameters: dict
@@ -53,6 +64,7 @@ class RunResult:
     seed: int
     version: str
     timing: dict = field(default_factory=dict)
+    peak: dict | None = None
 
     @property
     def curve(self) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from typing import Callable, Iterable
 
 from . import __version__
 from .network import Network, NetworkSpec, build_network
-from .observables import RunRecords, compute_observables
+from .observables import RunRecords, compute_observables, undefined_observables
 from .protocol import BreakRecord, EndRecord, ProtocolOptions, ProtocolState, StepRecord, quasistatic
 from .results import RunResult, records_to_columns
 
@@ -51,19 +51,53 @@ def simulate(
     """Run the quasi-static protocol on the network of ``spec`` to failure.
 
     ``network`` replaces the generated network (e.g. one read from a LAMMPS
-    data file; its thresholds are then already set); ``source`` describes
-    where it came from and is stored with the parameters.  Each observer is
-    called as ``observer(record, state)`` for every record the protocol
-    yields.  The result is a pure function of (spec, options, network).
+    data file, its thresholds already set): ``spec`` is then not used, and
+    the parameters record what the network is (:func:`given_network_parameters`),
+    never a lattice, L or p it does not have; ``source`` says where it came
+    from (file name and content hash, how its thresholds were drawn) and is
+    stored with the parameters (``{"kind": "generated"}`` says that
+    ``network`` is ``build_network(spec)``, built ahead by the caller).  Each observer is called as
+    ``observer(record, state)`` for every record the protocol yields.  The
+    result is a pure function of (spec, options, network).
     """
-    if network is None:
-        network = build_network(spec)
-    parameters = {
-        "network": spec.to_dict(),
-        "protocol": options.to_dict(),
-        "source": source or {"kind": "generated"},
-    }
+    if network is None or (source or {}).get("kind") == "generated":
+        # source kind "generated": the caller built ``network`` from ``spec`` ahead
+        network = build_network(spec) if network is None else network
+        parameters = {"network": spec.to_dict(), "source": {"kind": "generated"}}
+    else:
+        parameters = {"network": given_network_parameters(network), "source": source or {"kind": "given"}}
+    parameters["protocol"] = options.to_dict()
     return _drive(parameters, network, options, ProtocolState.at_rest(network), [], [], 0.0, observers, checkpoint)
+
+
+def given_network_parameters(network: Network) -> dict:
+    """What a network handed to :func:`simulate` is, for its run's parameters:
+    dimension, node and bond counts, box, boundary and threshold statistics,
+    and its lattice and L only where the network carries them (a network read
+    from a file has neither).  ``kind`` is "given"."""
+    out = {
+        "kind": "given",
+        "dim": int(network.dim),
+        "n_nodes": int(network.n_nodes),
+        "n_bonds": int(network.N_in),
+        "box": network.box.tolist(),
+        "boundary": network.boundary,
+        "threshold_mean": float(network.mean_threshold),
+        "threshold_min": float(network.threshold.min()) if network.N_in else float("nan"),
+        "threshold_max": float(network.threshold.max()) if network.N_in else float("nan"),
+    }
+    if network.lattice != "custom":
+        out["lattice"] = network.lattice
+        out["size"] = int(network.size)
+    return out
+
+
+def run_seed_of(parameters: dict) -> int:
+    """The seed behind a run (-1 when nothing was drawn from one)."""
+    net = parameters.get("network", {})
+    if "seed" in net:
+        return int(net["seed"])
+    return int(parameters.get("source", {}).get("threshold_seed", -1))
 
 
 def resume(checkpoint_file, *, observers: Iterable[Observer] = (), checkpoint: Checkpointing | None = None) -> RunResult:
@@ -112,12 +146,20 @@ def _drive(parameters, network, options, state, steps, breaks, elapsed0, observe
     wall = elapsed0 + time.perf_counter() - t0
     step_cols = records_to_columns(steps, StepRecord)
     break_cols = records_to_columns(breaks, BreakRecord)
-    observables = compute_observables(
-        RunRecords.from_columns(step_cols, break_cols),
-        n_in=network.N_in,
-        mean_threshold=network.mean_threshold,
-        failed=end.status == "completed",
-    )
+    if end.status == "not_spanning":
+        observables = undefined_observables(network.N_in)
+    else:
+        observables = compute_observables(
+            RunRecords.from_columns(step_cols, break_cols),
+            n_in=network.N_in,
+            mean_threshold=network.mean_threshold,
+            failed=end.status == "completed",
+        )
+    peak = None
+    if state.peak_positions is not None:
+        peak = {"positions": state.peak_positions.copy(), "box": state.peak_box.copy(),
+                "intact": state.peak_intact.copy(), "strain": float(state.peak_strain),
+                "stress": float(state.peak_stress)}
     return RunResult(
         parameters=parameters,
         network=network,
@@ -130,7 +172,7 @@ def _drive(parameters, network, options, state, steps, breaks, elapsed0, observe
         observables=observables,
         status=end.status,
         reason=end.reason,
-        seed=int(parameters["network"]["seed"]),
+        seed=run_seed_of(parameters),
         version=__version__,
         timing={
             "wall_seconds": wall,
@@ -138,4 +180,5 @@ def _drive(parameters, network, options, state, steps, breaks, elapsed0, observe
             "iterations": state.iterations,
             "local_relaxations": state.local_relaxations,
         },
+        peak=peak,
     )

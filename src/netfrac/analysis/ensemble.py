@@ -13,7 +13,15 @@ The campaign table (``runs.parquet``, see :func:`netfrac.campaign.collect`)
 is read with pyarrow into a plain dict of NumPy columns (no pandas).  By
 default only runs with status ``completed`` (the network failed) enter the
 statistics: a run stopped early has no failure observables and a peak that
-may not be its peak.
+may not be its peak, a network that never spanned was never loaded, and a
+run that did not converge has no trustworthy number.  Every set says how
+many runs it used and how many it left out, by reason
+(:attr:`EnsembleStats.left_out`, :data:`LEFT_OUT_REASONS`).
+
+Runs made under different protocol or FIRE options are different sets
+(``protocol_id``, the hash of all of them), never pooled.  Stresses are
+stored in the paper's convention; ``stress_convention="virial"`` reports
+them d times larger (:mod:`netfrac.mechanics.conventions`).
 """
 
 from __future__ import annotations
@@ -27,9 +35,16 @@ import numpy as np
 
 from ..observables import OBSERVABLE_NAMES
 
-#: Columns of the campaign table that define a parameter set (all but the seed).
+#: Columns of the campaign table that define a parameter set (all but the
+#: seed); ``protocol_id`` stands for every protocol and FIRE option.
 PARAMETER_COLUMNS = ("lattice", "L", "p", "dilution", "boundary", "loading", "threshold_kind",
-                     "lambda", "lambda_min", "lambda_max", "weibull_shape", "weibull_scale", "f_rms")
+                     "lambda", "lambda_min", "lambda_max", "weibull_shape", "weibull_scale", "f_rms",
+                     "protocol_id")
+#: Why a run of a set is left out of its statistics, by status: the network
+#: never spanned (so was never loaded), a relaxation did not converge (or
+#: the run raised), a stop option ended it before failure.
+LEFT_OUT_REASONS = {"not_spanning": "not spanning", "failed": "not converged", "error": "error",
+                    "stopped": "stopped before failure"}
 #: The columns that together describe the threshold distribution.
 THRESHOLD_COLUMNS = ("threshold_kind", "lambda", "lambda_min", "lambda_max", "weibull_shape", "weibull_scale")
 
@@ -72,7 +87,44 @@ def read_table(source) -> Table:
     n = tab.num_rows
     for name in ("weibull_shape", "weibull_scale"):  # tables written before Weibull thresholds
         out.setdefault(name, np.full(n, math.nan))
+    # tables written before the options were recorded: one unnamed option set
+    out.setdefault("protocol_id", np.array([""] * n, dtype=object))
+    out.setdefault("stress_convention", np.array(["paper"] * n, dtype=object))
+    if "dim" not in out and "lattice" in out:
+        out["dim"] = np.array([_lattice_dim(x) for x in out["lattice"]], dtype=np.float64)
     return out
+
+
+def _lattice_dim(name: str) -> float:
+    from ..lattice import get_unit_cell
+
+    try:
+        return float(get_unit_cell(name).dim)
+    except Exception:  # a custom network without a dim column: unknown
+        return math.nan
+
+
+def in_convention(table: Table, convention: str) -> Table:
+    """``table`` with its stress observables (:data:`netfrac.observables.STRESS_OBSERVABLES`)
+    in ``convention`` ("paper", as stored, or "virial": times the dimension
+    d of each run), and its ``stress_convention`` column saying so."""
+    from ..mechanics.conventions import check_convention
+    from ..observables import STRESS_OBSERVABLES
+
+    check_convention(convention)
+    t = dict(table)
+    n = n_rows(t)
+    stored = t.get("stress_convention", np.array(["paper"] * n, dtype=object))
+    if np.any(stored != "paper"):
+        raise ValueError("the table is already converted; convert the stored (paper) table")
+    if convention == "paper":
+        return t
+    factor = np.asarray(t["dim"], dtype=np.float64)
+    for o in STRESS_OBSERVABLES:
+        if o in t:
+            t[o] = np.asarray(t[o], dtype=np.float64) * factor
+    t["stress_convention"] = np.array([convention] * n, dtype=object)
+    return t
 
 
 def n_rows(table: Table) -> int:
@@ -147,6 +199,10 @@ class EnsembleStats:
     mean, std, sem, count : ``mean[observable][g]`` and so on (see :class:`Summary`).
     samples : ``samples[observable][g]`` are the finite single-run values of set g.
     n_runs : runs of set g in the table, whatever their status.
+    n_used : runs of set g whose status entered the statistics.
+    left_out : ``left_out[status][g]``: runs of set g left out with that
+        status (see :data:`LEFT_OUT_REASONS`); only statuses that occur.
+    stress_convention : the convention of the stress observables.
     rows : ``rows[g]`` are the table rows of set g that entered the
         statistics (status filter applied), e.g. to pair observables of one
         run in a bootstrap.
@@ -164,9 +220,20 @@ class EnsembleStats:
     observables: tuple = field(default=())
     rows: tuple = field(default=(), repr=False)
     table: dict = field(default_factory=dict, repr=False)
+    n_used: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    left_out: dict = field(default_factory=dict)
+    stress_convention: str = "paper"
 
     def __len__(self) -> int:
         return len(self.n_runs)
+
+    def accounting(self, g: int) -> str:
+        """How many runs set g used and left out, by reason, in words
+        (e.g. "4 of 8 runs; left out: 4 not spanning")."""
+        parts = [f"{int(self.left_out[s][g])} {LEFT_OUT_REASONS.get(s, s)}"
+                 for s in self.left_out if self.left_out[s][g]]
+        text = f"{int(self.n_used[g])} of {int(self.n_runs[g])} runs"
+        return text + (f"; left out: {', '.join(parts)}" if parts else "")
 
     def params(self, g: int) -> dict:
         """Parameters of set g as plain Python values (NaN for unused threshold columns)."""
@@ -208,6 +275,7 @@ class EnsembleStats:
                 count=self.count[observable][idx],
                 samples=tuple(self.samples[observable][g] for g in idx),
                 groups=idx,
+                stress_convention=self.stress_convention,
             ))
         return out
 
@@ -219,6 +287,10 @@ class EnsembleStats:
         cols = {c: (list(self.keys[c]) if self.keys[c].dtype == object else self.keys[c].astype(float))
                 for c in self.by}
         cols["n_runs"] = self.n_runs
+        cols["n_used"] = self.n_used
+        for st, counts in self.left_out.items():
+            cols[f"left_out_{st}"] = counts
+        cols["stress_convention"] = [self.stress_convention] * len(self)
         for o in self.observables:
             cols[f"{o}_mean"] = self.mean[o]
             cols[f"{o}_std"] = self.std[o]
@@ -245,6 +317,7 @@ class Series:
     count: np.ndarray
     samples: tuple
     groups: np.ndarray
+    stress_convention: str = "paper"
 
     def __len__(self) -> int:
         return self.x.size
@@ -261,7 +334,7 @@ class Series:
 
 
 def ensemble_stats(table, *, by: Sequence[str] = PARAMETER_COLUMNS, observables: Sequence[str] = OBSERVABLE_NAMES,
-                   statuses: Sequence[str] | None = ("completed",)) -> EnsembleStats:
+                   statuses: Sequence[str] | None = ("completed",), stress_convention: str = "paper") -> EnsembleStats:
     """Mean, standard deviation, standard error and count of each
     observable for each parameter set (SPEC §7).
 
@@ -272,13 +345,14 @@ def ensemble_stats(table, *, by: Sequence[str] = PARAMETER_COLUMNS, observables:
         configurations of one set.
     observables : table columns to summarize (default: every SPEC §6 observable present).
     statuses : run statuses that enter the statistics (``None``: all).
+    stress_convention : "paper" (stored) or "virial" (see :func:`in_convention`).
     """
-    t = read_table(table)
+    t = in_convention(read_table(table), stress_convention)
     by = tuple(c for c in by if c in t)
     observables = tuple(o for o in observables if o in t)
     n = n_rows(t)
-    use = np.ones(n, bool) if statuses is None else np.isin(t.get("status", np.array([""] * n, object)),
-                                                           list(statuses))
+    status = t.get("status", np.array([""] * n, object))
+    use = np.ones(n, bool) if statuses is None else np.isin(status, list(statuses))
     groups: dict[tuple, list[int]] = {}
     for r in range(n):
         key = tuple(_key_value(t[c][r]) for c in by)
@@ -293,11 +367,16 @@ def ensemble_stats(table, *, by: Sequence[str] = PARAMETER_COLUMNS, observables:
     count = {o: np.zeros(len(order), dtype=np.int64) for o in observables}
     samples = {o: [] for o in observables}
     n_runs = np.zeros(len(order), dtype=np.int64)
+    n_used = np.zeros(len(order), dtype=np.int64)
+    left_out = {str(x): np.zeros(len(order), dtype=np.int64) for x in sorted(set(status[~use]))}
     used = []
     for g, key in enumerate(order):
         rows = np.array(groups[key])
         n_runs[g] = rows.size
+        for r in rows[~use[rows]]:
+            left_out[str(status[r])][g] += 1
         rows = rows[use[rows]]
+        n_used[g] = rows.size
         used.append(rows)
         for o in observables:
             v = t[o][rows].astype(np.float64)
@@ -308,7 +387,8 @@ def ensemble_stats(table, *, by: Sequence[str] = PARAMETER_COLUMNS, observables:
             samples[o].append(v)
     return EnsembleStats(by=by, keys=keys, mean=stats["mean"], std=stats["std"], sem=stats["sem"], count=count,
                          samples={o: tuple(v) for o, v in samples.items()}, n_runs=n_runs,
-                         observables=observables, rows=tuple(used), table=t)
+                         observables=observables, rows=tuple(used), table=t, n_used=n_used, left_out=left_out,
+                         stress_convention=stress_convention)
 
 
 @dataclass(frozen=True)
@@ -410,6 +490,10 @@ def describe(params: dict, *, only: Sequence[str] | None = None) -> str:
     seen_threshold = False
     for c, v in params.items():
         if only is not None and c not in only:
+            continue
+        if c == "protocol_id":
+            if only is not None:  # named only where it tells sets apart
+                parts.append(f"options {v or '(unrecorded)'}")
             continue
         if c in THRESHOLD_COLUMNS:
             if not seen_threshold:

@@ -109,7 +109,7 @@ def plot_against_p(stats: EnsembleStats, observable: str, *, L: float | None = N
     for s, name in zip(series, names):
         _errorbar(ax, s.x, s.mean, _errors(s, errors), label=name)
     ax.set_xlabel(lab.axis_label("p"))
-    ax.set_ylabel(lab.axis_label(observable))
+    ax.set_ylabel(lab.axis_label(observable, stats.stress_convention))
     ax.set_title(f"L = {L:g}; mean ± {errors} over configurations", fontsize=9)
     ax.legend(fontsize=8, frameon=False)
     return _maybe_save(fig, path)
@@ -175,7 +175,7 @@ def plot_scaling(series: Sequence[Series], *, fits: Sequence[dict | None] | None
     all_x = np.concatenate([np.asarray(x[k]) if x is not None else s.x for k, s in enumerate(series)])
     _log_ticks(ax, xs=all_x, ys=np.concatenate([np.concatenate(s.samples) if show_runs else s.mean for s in series]))
     ax.set_xlabel(xlabel or lab.axis_label(series[0].along))
-    ax.set_ylabel(lab.axis_label(observable))
+    ax.set_ylabel(lab.axis_label(observable, series[0].stress_convention))
     if title:
         ax.set_title(title, fontsize=9)
     ax.legend(fontsize=6.5, frameon=False)

@@ -50,16 +50,26 @@ NAMES = {
 }
 
 
-def axis_label(name: str) -> str:
+#: How each stress convention is named on an axis (:mod:`netfrac.mechanics.conventions`).
+CONVENTION_NOTE = {"paper": r"$(1/dV)\sum f r$", "virial": r"virial $(1/V)\sum f r$"}
+
+
+def axis_label(name: str, stress_convention: str = "paper") -> str:
     """The axis label of observable or parameter ``name``, e.g.
-    ``"network strength $\\sigma_\\mathrm{c}$ (reduced units)"``."""
+    ``"network strength $\\sigma_\\mathrm{c}$ (reduced units, ...)"``; a
+    stress observable names its convention."""
+    from ..observables import STRESS_OBSERVABLES
+
     symbol = SYMBOLS.get(name, name)
-    return NAMES.get(name, "{}").format(symbol)
+    text = NAMES.get(name, "{}").format(symbol)
+    if name in STRESS_OBSERVABLES:
+        text = text.replace("(reduced units)", f"(reduced units, {CONVENTION_NOTE[stress_convention]})")
+    return text
 
 
 STRAIN = r"strain $\epsilon$"
 SHEAR_STRAIN = r"shear strain $\gamma$"
-STRESS = r"stress $\sigma$ (reduced units)"
-SHEAR_STRESS = r"shear stress $\sigma_{xy}$ (reduced units)"
+STRESS = r"stress $\sigma$ (reduced units, $(1/dV)\sum f r$)"
+SHEAR_STRESS = r"shear stress $\sigma_{xy}$ (reduced units, $(1/dV)\sum f r$)"
 AVALANCHE_SIZE = r"avalanche size $s$ (bonds)"
 AVALANCHE_DENSITY = r"$P(s)$"

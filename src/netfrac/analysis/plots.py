@@ -48,8 +48,17 @@ def _threshold_text(thr: dict) -> str:
 
 
 def _label(result: RunResult) -> str:
+    """The run in one line: lattice, L, p and thresholds for a generated
+    network; file name, node and bond counts for a given one."""
     net = result.parameters.get("network", {})
+    source = result.parameters.get("source", {})
     loading = result.parameters.get("protocol", {}).get("loading", "uniaxial")
+    if net.get("kind") == "given":
+        what = source.get("file", "given network")
+        head = f"{what}, {net.get('n_nodes')} nodes, {net.get('n_bonds')} bonds"
+        thr = source.get("threshold")
+        seed = f", seed {result.seed}" if result.seed >= 0 else ""
+        return f"{head}, {_threshold_text(thr) if thr else 'thresholds given'}, {loading}{seed}"
     return (f"{result.network.lattice}, L = {result.network.size}, p = {net.get('occupation')}, "
             f"{_threshold_text(net.get('threshold', {}))}, {result.network.boundary}, {loading}, seed {result.seed}")
 

@@ -28,6 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..mechanics import conventions
 from .ensemble import (THRESHOLD_COLUMNS, EnsembleStats, Series, bootstrap, describe, ensemble_stats,
                        mean_threshold, read_table, varying)
 from .scaling import Curve, FitError, collapse, extremum, fit_power_offset, fit_strength, fractal_dimension
@@ -95,14 +96,15 @@ def _d_f_bootstrap(stats, series_N_f: Series, *, against, n_bootstrap, seed):
 
 
 def analyse(source, *, n_bootstrap: int = 200, n_bootstrap_collapse: int = 30, seed: int = 0,
-            statuses: Sequence[str] = ("completed",)) -> CampaignAnalysis:
+            statuses: Sequence[str] = ("completed",), stress_convention: str = "paper") -> CampaignAnalysis:
     """The SPEC §7 analyses of a campaign table (see the module docstring).
 
     ``n_bootstrap`` replicates give bootstrap intervals of d_f and L*
     (configurations redrawn per L, ``seed`` fixing the Generator);
     ``n_bootstrap_collapse`` those of the collapse factors.
     """
-    stats = source if isinstance(source, EnsembleStats) else ensemble_stats(read_table(source), statuses=statuses)
+    stats = source if isinstance(source, EnsembleStats) else ensemble_stats(
+        read_table(source), statuses=statuses, stress_convention=stress_convention)
     n_f = _series_by_key(stats, "N_f")
     n_in = _series_by_key(stats, "N_in")
     sig = _series_by_key(stats, "sigma_c")
@@ -264,7 +266,8 @@ def _jsonable(obj):
 
 
 def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", "pdf"), n_bootstrap: int = 200,
-                 n_bootstrap_collapse: int = 30, seed: int = 0, run_pictures: bool = True) -> Report:
+                 n_bootstrap_collapse: int = 30, seed: int = 0, run_pictures: bool = True,
+                 stress_convention: str = "paper") -> Report:
     """Write the report of the campaign in ``campaign_dir`` to ``output``
     (default ``campaign_dir/report``): collects the table first if it is
     missing or older than a run file, then draws every figure the data
@@ -272,7 +275,9 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
     the others linked).  ``run_pictures``: also the pictures of single runs
     (stress-strain curves for several L, the network at the peak, the
     post-mortem map) and the avalanche size distributions, which read run
-    files."""
+    files.  ``stress_convention``: "paper" (stored, the default) or
+    "virial" (d times larger; :mod:`netfrac.mechanics.conventions`), named
+    in every stress axis, table header and ensemble.csv."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -292,7 +297,8 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
     statuses = {}
     for st in table.get("status", []):
         statuses[st] = statuses.get(st, 0) + 1
-    analysis = analyse(table, n_bootstrap=n_bootstrap, n_bootstrap_collapse=n_bootstrap_collapse, seed=seed)
+    analysis = analyse(table, n_bootstrap=n_bootstrap, n_bootstrap_collapse=n_bootstrap_collapse, seed=seed,
+                       stress_convention=stress_convention)
     stats = analysis.stats
     if statuses.get("completed", 0) == 0:
         report.skipped["every figure of the ensemble"] = (
@@ -493,7 +499,10 @@ def _html(directory: Path, report: Report, analysis: CampaignAnalysis, n_total: 
         "img{max-width:520px}figcaption{font-size:0.85em;max-width:520px}</style></head><body>",
         f"<h1>netfrac report: {html.escape(str(directory))}</h1>",
         f"<p>{n_total} runs: " + ", ".join(f"{html.escape(k)} {v}" for k, v in sorted(statuses.items())) +
-        ". Statistics over runs that reached failure (status completed); error bars are the standard deviation "
+        ". Statistics over runs that reached failure (status completed); runs whose network never spanned "
+        "(not_spanning), did not converge (failed) or stopped before failure are left out and counted per set "
+        "below. Stresses in the " + html.escape(conventions.describe(analysis.stats.stress_convention)) +
+        "; error bars are the standard deviation "
         "over configurations in plots against p and the standard error of the mean in size scaling. "
         f"Numbers: {link(report.fits, 'fits.json')}, {link(report.ensemble, 'ensemble.csv')}.</p>",
     ]
@@ -574,10 +583,12 @@ def _html(directory: Path, report: Report, analysis: CampaignAnalysis, n_total: 
     rows = []
     for g in range(len(stats)):
         p = stats.params(g)
-        rows.append([describe(p), int(stats.n_runs[g]), int(stats.count["sigma_c"][g]) if "sigma_c" in stats.count else 0]
+        rows.append([describe(p), stats.accounting(g)]
                     + [_fmt(stats.mean[o][g], stats.sem[o][g]) for o in ("sigma_c", "eps_p", "delta_sigma_max", "N_f",
                                                                           "n_f", "W_f") if o in stats.mean])
+    conv = f" ({stats.stress_convention})"
     parts += ["<h2>Ensemble statistics (mean ± standard error)</h2>",
-              _table(["parameter set", "runs", "completed", "σ_c", "ε_p", "Δσ_max", "N_f", "n_f", "W_f"], rows),
+              _table(["parameter set", "runs used / left out", "σ_c" + conv, "ε_p", "Δσ_max" + conv, "N_f", "n_f",
+                      "W_f" + conv], rows),
               "</body></html>"]
     return "\n".join(parts)

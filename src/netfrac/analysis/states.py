@@ -1,18 +1,15 @@
 """The network at a recorded state of a run: initial, peak or final.
 
-A run file keeps the network at rest and the final relaxed state; the state
-at the peak stress is not stored, so it is rebuilt from what the records
-say about it: the strain eps_p, and the N_p bonds broken up to the peak
-(the first N_p entries of ``breaks["bond"]``; see
-:func:`netfrac.observables.peak`).  The rest positions are mapped affinely to
-the box at eps_p (the run's loading and boundary), those bonds removed, and
-the state is relaxed once with FIRE at the run's force tolerance.  This is
-one energy minimization, not a replay of the protocol: it gives the relaxed
-state at the peak's strain and damage, whose stress matches sigma_c closely
-(the minimum reached from the affine map need not be the very minimum the
-protocol reached through its history, as networks below rigidity have
-floppy modes), and ``relax=False`` gives the unrelaxed affine map, which is
-named so in its ``relaxed`` attribute.
+A run file keeps the network at rest, the final relaxed state and the peak
+state (the relaxed state of largest stress, copied by the protocol when the
+maximum improved: :meth:`netfrac.protocol.ProtocolState.note_relaxed`), so
+all three are exactly the run's own.  Run files written before the peak was
+kept (format version 1) have no peak state; for them the peak is rebuilt
+from what the records say about it: the rest positions mapped affinely to the
+box at eps_p, the first N_p broken bonds removed, relaxed once with FIRE at
+the run's force tolerance.  That reconstruction is one minimization, not a
+replay of the protocol, and may differ from the run's peak by a fraction of a
+percent in stress; its ``exact`` attribute is False.
 """
 
 from __future__ import annotations
@@ -39,6 +36,8 @@ class NetworkState:
     stress : sigma of the state (the run's stress component).
     relaxed : False for a peak reconstruction that was not relaxed to the
         force tolerance (``relax=False``, or FIRE hit its iteration cap).
+    exact : True when this is the run's own state (always, but for a peak
+        rebuilt from an old run file).
     """
 
     name: str
@@ -49,6 +48,7 @@ class NetworkState:
     n_broken: int
     stress: float
     relaxed: bool = True
+    exact: bool = True
 
 
 def _loading(result: RunResult):
@@ -60,12 +60,10 @@ def _loading(result: RunResult):
 
 
 def _sigma(result, positions, box, intact) -> float:
-    from ..mechanics import stress_tensor
-
     _, loading = _loading(result)
     a, b = loading.stress_component
-    return float(stress_tensor(np.ascontiguousarray(positions), np.ascontiguousarray(box), result.network,
-                               intact)[a, b])
+    return float(loading.stress_tensor(np.ascontiguousarray(positions), np.ascontiguousarray(box),
+                                       np.ascontiguousarray(intact, dtype=bool))[a, b])
 
 
 def network_state(result: RunResult, state: str = "final", *, relax: bool = True) -> NetworkState:
@@ -73,8 +71,9 @@ def network_state(result: RunResult, state: str = "final", *, relax: bool = True
 
     "initial": the network at rest, every bond intact.  "final": the last
     relaxed state of the run (after failure, for a run that failed).
-    "peak": rebuilt at (eps_p, N_p) as the module docstring says, relaxed
-    unless ``relax`` is False.
+    "peak": the run's own peak state; for old run files without one,
+    rebuilt at (eps_p, N_p) as the module docstring says, relaxed unless
+    ``relax`` is False.
     """
     net = result.network
     if state == "initial":
@@ -86,6 +85,11 @@ def network_state(result: RunResult, state: str = "final", *, relax: bool = True
                             _sigma(result, pos, box, intact))
     if state != "peak":
         raise ValueError(f"state must be one of {', '.join(STATES)} (got {state!r})")
+    if result.peak is not None:
+        pk = result.peak
+        intact = pk["intact"].astype(bool)
+        return NetworkState("peak", float(pk["strain"]), pk["positions"].copy(), pk["box"].copy(), intact,
+                            int((~intact).sum()), float(pk["stress"]))
     eps_p = float(result.observables["eps_p"])
     n_p = int(result.observables["N_p"])
     options, loading = _loading(result)
@@ -101,7 +105,8 @@ def network_state(result: RunResult, state: str = "final", *, relax: bool = True
         relaxed = bool(res.converged)
     else:
         relaxed = False
-    return NetworkState("peak", eps_p, positions, box, intact, n_p, _sigma(result, positions, box, intact), relaxed)
+    return NetworkState("peak", eps_p, positions, box, intact, n_p, _sigma(result, positions, box, intact), relaxed,
+                        exact=False)
 
 
 def bond_vectors(network, positions, box) -> np.ndarray:

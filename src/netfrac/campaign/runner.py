@@ -87,10 +87,10 @@ def _classify(spec: CampaignSpec, tasks) -> dict[str, list[RunTask]]:
     out = {"done": [], "failed": [], "todo": []}
     for t in tasks:
         run_path, failure_path = _paths(d, t.id)
-        if failure_path.exists():
-            out["failed"].append(t)
-        elif run_path.exists():
+        if run_path.exists():  # a complete run file wins over a failure record
             out["done"].append(t)
+        elif failure_path.exists():
+            out["failed"].append(t)
         else:
             out["todo"].append(t)
     return out
@@ -166,25 +166,68 @@ def campaign_status(spec: CampaignSpec) -> dict:
 
 
 def _flat_row(summary: dict) -> dict:
+    """One campaign-table row of a run: its parameters (every protocol and
+    FIRE option as ``protocol.NAME`` / ``fire.NAME`` columns, and their hash
+    ``protocol_id``, which ensembles group by), status, observables (stresses
+    in the paper's convention, named in ``stress_convention``) and timing.
+    A given (imported) network has lattice "custom" and no L or p (nan)."""
+    from .spec import protocol_id_of
+
     p = summary["parameters"]
     net, prot = p["network"], p["protocol"]
-    thr = net["threshold"]
+    source = p.get("source", {})
+    given = net.get("kind") == "given"
+    thr = source.get("threshold", {}) if given else net["threshold"]
+    nan = float("nan")
     row = {
         "id": p.get("campaign", {}).get("id", summary.get("id")),
-        "lattice": net["lattice"], "L": net["size"], "p": net["occupation"], "dilution": net["dilution"],
+        "lattice": net.get("lattice", "custom") if not given else "custom",
+        "L": float(net["size"]) if not given else nan,
+        "p": float(net["occupation"]) if not given else nan,
+        "dilution": net.get("dilution", "") if not given else "",
         "boundary": net.get("boundary", "periodic"), "loading": prot.get("loading", "uniaxial"),
-        "threshold_kind": thr["kind"], "lambda": thr.get("value", float("nan")),
-        "lambda_min": thr.get("minimum", float("nan")), "lambda_max": thr.get("maximum", float("nan")),
-        "weibull_shape": thr.get("shape", float("nan")), "weibull_scale": thr.get("scale", float("nan")),
-        "f_rms": prot["fire"]["f_rms"], "seed": net["seed"],
+        "threshold_kind": thr.get("kind", "given"), "lambda": thr.get("value", nan),
+        "lambda_min": thr.get("minimum", nan), "lambda_max": thr.get("maximum", nan),
+        "weibull_shape": thr.get("shape", nan), "weibull_scale": thr.get("scale", nan),
+        "f_rms": prot["fire"]["f_rms"],
+        "seed": int(net["seed"]) if "seed" in net else int(source.get("threshold_seed", -1)),
         "configuration": p.get("campaign", {}).get("configuration", -1),
+        "source": source.get("file", source.get("kind", "generated")),
+        "source_sha256": source.get("sha256", ""),
+        "dim": int(summary["dim"]) if "dim" in summary else _dim(net),
+        "protocol_id": protocol_id_of(prot),
         "status": summary["status"], "reason": summary["reason"],
+        "stress_convention": "paper",
     }
+    for k, v in prot.items():
+        if k != "fire":
+            row[f"protocol.{k}"] = _cell(v)
+    for k, v in prot["fire"].items():
+        row[f"fire.{k}"] = _cell(v)
     for k, v in summary["observables"].items():
         row[k] = float(v) if v is not None else float("nan")
     for k in ("wall_seconds", "relaxations", "iterations", "local_relaxations"):
         row[k] = float(summary["timing"].get(k, float("nan")))
     return row
+
+
+def _cell(v):
+    """An option value as a Parquet cell of one fixed type per column."""
+    if v is None:
+        return float("nan")
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, (int, float)):
+        return float(v)
+    return str(v)
+
+
+def _dim(net: dict) -> int:
+    if "dim" in net:
+        return int(net["dim"])
+    from ..lattice import get_unit_cell
+
+    return int(get_unit_cell(net["lattice"]).dim)
 
 
 def collect(directory, output=None) -> Path:

@@ -31,14 +31,20 @@ Example::
     every_minutes = 5
 
 Seeds.  A run's seed derives from the campaign seed and the parameters that
-define its network, (lattice, L, p, dilution, boundary, configuration index),
-through ``numpy.random.SeedSequence``: adding sizes, configurations or grid
-values later never changes an existing run's seed, and runs that differ only
-in thresholds, F_RMS or protocol share their networks (paired comparisons).
+define its network, (lattice, L, p, dilution, configuration index), through
+``numpy.random.SeedSequence`` (:func:`run_seed`): adding sizes,
+configurations or grid values later never changes an existing run's seed,
+and runs that differ only in thresholds, F_RMS, protocol or boundary share
+their networks (paired comparisons: a free-x network is the periodic one
+with its x-crossing bonds cut).  The lattice enters by its canonical name,
+so "TR" and "triangular" are one seed.
 
-Ids.  A run's id is a hash of its canonical parameters: the network spec
-(seed included) and the protocol options, each without the fields left at
-their defaults, so a later netfrac that adds an option keeps the ids.
+Ids.  A run's id (:func:`run_id`) is a hash of :data:`ID_SCHEMA` and every
+field of its network spec and protocol options (FIRE's included), defaults
+and all, under canonical names: a changed default gives new ids instead of
+new physics behind old ones.  A netfrac that changes what an id covers
+bumps :data:`ID_SCHEMA`; ``netfrac campaign migrate`` renames an existing
+campaign folder's files to the current ids (:mod:`netfrac.campaign.migrate`).
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
-from ..lattice import get_unit_cell
+from ..lattice import canonical_lattice_name, get_unit_cell
 from ..minimize import FireOptions
 from ..network import NetworkSpec, ThresholdSpec
 from ..protocol import ProtocolOptions
@@ -127,7 +133,19 @@ def _list(grid, key, kind, default=None):
             ok = True
         if not ok:
             raise CampaignSpecError(f"grid.{key}", f"expected {kind.__name__} values (got {x!r})")
-    return tuple(float(x) if kind is float else x for x in v)
+    out = tuple(float(x) if kind is float else x for x in v)
+    if key == "lattice":
+        try:
+            out = tuple(canonical_lattice_name(x) for x in out)
+        except ParameterError as exc:
+            raise CampaignSpecError("grid.lattice", str(exc)) from None
+    seen = set()
+    for x in out:
+        if x in seen:
+            # two tasks with one id would run at once on the same files
+            raise CampaignSpecError(f"grid.{key}", f"value {x!r} is given twice")
+        seen.add(x)
+    return out
 
 
 def parse_spec(text: str, base: Path = Path(".")) -> CampaignSpec:
@@ -195,6 +213,8 @@ def parse_spec(text: str, base: Path = Path(".")) -> CampaignSpec:
         except ParameterError as exc:
             raise CampaignSpecError(f"grid.{key}", str(exc)) from None
 
+    if len(set(thr_specs)) != len(thr_specs):
+        raise CampaignSpecError("grid.threshold", "a threshold distribution is given twice")
     dilution = grid.get("dilution", "bernoulli")
     if not isinstance(dilution, str):
         raise CampaignSpecError("grid.dilution", "must be a string")
@@ -239,14 +259,47 @@ def load_spec(path) -> CampaignSpec:
     return parse_spec(text, base=path.parent)
 
 
-def run_seed(campaign_seed: int, lattice: str, size: int, occupation: float, dilution: str, boundary: str,
+#: Version of what a run id hashes (see the module docstring).  1: the
+#: non-default fields only (netfrac before the schema existed); 2: every
+#: field, with this version.
+ID_SCHEMA = 2
+
+
+def run_seed(campaign_seed: int, lattice: str, size: int, occupation: float, dilution: str,
              configuration: int) -> int:
     """The seed of one configuration: a pure function of the campaign seed and
     the parameters that define the network (see the module docstring)."""
-    key = json.dumps([lattice, int(size), float(occupation).hex(), dilution, boundary, int(configuration)])
+    # the fifth slot once held the boundary; fixed, so that seeds made before
+    # the boundary left the key are unchanged (they were all periodic)
+    key = json.dumps([canonical_lattice_name(lattice), int(size), float(occupation).hex(), dilution, "periodic",
+                      int(configuration)])
     words = np.frombuffer(hashlib.sha256(key.encode()).digest()[:16], dtype=np.uint32)
     state = np.random.SeedSequence([int(campaign_seed), *map(int, words)]).generate_state(2, np.uint32)
     return int(state[0]) << 31 | int(state[1]) >> 1
+
+
+def run_id(spec: NetworkSpec, options: ProtocolOptions) -> str:
+    """Hash of the canonical parameters of a run (16 hex digits): every field
+    of ``spec`` and ``options`` and :data:`ID_SCHEMA`."""
+    canonical = json.dumps({"schema": ID_SCHEMA, "network": spec.to_dict(), "protocol": options.to_dict()},
+                           sort_keys=True)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def protocol_id(options: ProtocolOptions) -> str:
+    """Hash of every protocol and FIRE option but the loading and F_RMS
+    (12 hex digits).  Ensembles are grouped by it and by the loading and
+    F_RMS columns, so runs made under different options are never pooled,
+    while a sweep of F_RMS still reads as one series."""
+    return protocol_id_of(options.to_dict())
+
+
+def protocol_id_of(options: dict) -> str:
+    """:func:`protocol_id` of options given as the dict a run file stores."""
+    rest = {k: v for k, v in options.items() if k not in ("loading", "fire")}
+    rest["fire"] = {k: v for k, v in options["fire"].items() if k != "f_rms"}
+    canonical = json.dumps({"schema": ID_SCHEMA, "protocol": rest}, sort_keys=True)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:12]
 
 
 def _non_default(obj) -> dict:
@@ -266,8 +319,9 @@ def _non_default(obj) -> dict:
     return out
 
 
-def run_id(spec: NetworkSpec, options: ProtocolOptions) -> str:
-    """Hash of the canonical parameters of a run (16 hex digits)."""
+def run_id_v1(spec: NetworkSpec, options: ProtocolOptions) -> str:
+    """The id of schema 1 (non-default fields only), for migrating old
+    campaign folders; never used for new runs."""
     canonical = json.dumps({"network": _non_default(spec), "protocol": _non_default(options)}, sort_keys=True)
     return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
@@ -280,12 +334,15 @@ def plan(spec: CampaignSpec) -> list[RunTask]:
             for p in spec.occupations:
                 for boundary in spec.boundaries:
                     for c in range(n_conf):
-                        seed = run_seed(spec.seed, lattice, size, p, spec.dilution, boundary, c)
+                        seed = run_seed(spec.seed, lattice, size, p, spec.dilution, c)
                         for thr in spec.thresholds:
                             for f_rms in spec.f_rms:
                                 for loading in spec.loadings:
                                     tasks.append(_task(spec, lattice, size, p, boundary, thr, f_rms, loading, seed, c))
     tasks.sort(key=lambda t: -t.size)
+    ids = [t.id for t in tasks]
+    if len(set(ids)) != len(ids):  # a safety net behind the duplicate checks of parse_spec
+        raise CampaignSpecError("grid", "two runs of the grid have the same parameters")
     return tasks
 
 

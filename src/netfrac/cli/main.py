@@ -157,14 +157,11 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     if network_file is not None:
         import hashlib
 
-        network = read_lammps_data(network_file)
-        network = network.__class__(**{**network.__dict__, "threshold": draw_thresholds(thr, network.N_in, seed)})
-        source = {"kind": "lammps-data", "file": str(network_file),
-                  "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest()}
-        # the spec only carries the thresholds and the seed: the lattice,
-        # size and occupation of an imported network are those of the file
-        spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
-                           threshold=thr, seed=seed)
+        network = read_lammps_data(network_file, threshold=lambda n: draw_thresholds(thr, n, seed))
+        source = {"kind": "lammps-data", "file": Path(network_file).name,
+                  "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest(),
+                  "threshold": thr.to_dict(), "threshold_seed": int(seed)}
+        spec = None  # the network is the file's: no lattice, L or p of the CLI's
         if boundary != "periodic":
             raise ParameterError("boundary", "an imported network is used as it is (periodic)")
     else:
@@ -173,6 +170,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         from ..network import build_network
 
         network = build_network(spec)  # validates L before the run starts
+        source = {"kind": "generated"}
     if dt_max == "auto":
         import numpy as np
 
@@ -184,7 +182,7 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
 
     observers = [] if quiet else [_progress_observer()]
     try:
-        result = simulate(spec, options, network=network, source=source, observers=observers,
+        result = simulate(spec or NetworkSpec(), options, network=network, source=source, observers=observers,
                           checkpoint=checkpointing(out))
     finally:
         for obs in observers:
@@ -247,6 +245,8 @@ def _summary_dict(result) -> dict:
     d["status"] = {"status": result.status, "reason": result.reason}
     d["seed"] = result.seed
     d["netfrac_version"] = result.version
+    d["stress_convention"] = {"stored": "paper", "description": _conventions().describe("paper"),
+                              "virial_factor": result.network.dim}
     d["timing"] = {k: _jsonable(v) for k, v in result.timing.items()}
     return d
 
@@ -282,10 +282,14 @@ def _load(path):
 def show(run_file, as_json, curve, events):
     """Print a run's parameters, status and observables."""
     result = _load(run_file)
+    if curve and events:
+        raise _Exit2("--curve, --events: give one (each prints its own CSV table)")
     if curve or events:
-        cols = (["strain", "stress", "energy", "n_broken"], result.steps) if curve else (
+        # stress_pre (before the avalanche) is in the curve, so that its maximum is sigma_c
+        cols = (["strain", "stress_pre", "stress", "energy", "n_broken"], result.steps) if curve else (
             ["strain", "bond", "ratio", "stress_before", "stress_after", "iterations", "n_broken"], result.breaks)
         names, data = cols
+        click.echo(f"# stresses in the {_conventions().describe('paper')}")
         click.echo(",".join(names))
         for row in zip(*(data[n] for n in names)):
             click.echo(",".join(repr(v.item()) for v in row))
@@ -298,7 +302,14 @@ def show(run_file, as_json, curve, events):
     click.echo(f"network:  {json.dumps(p['network'])}")
     click.echo(f"source:   {json.dumps(p['source'])}")
     click.echo(f"protocol: {json.dumps(p['protocol'])}")
+    click.echo(f"stress:   {_conventions().describe('paper')}; the virial convention is {result.network.dim} times this")
     _print_summary(result)
+
+
+def _conventions():
+    from ..mechanics import conventions
+
+    return conventions
 
 
 @main.command()
@@ -306,7 +317,7 @@ def show(run_file, as_json, curve, events):
 @click.option("--format", "fmt", type=click.Choice(["lammps-data", "gsd"]), default="lammps-data", show_default=True,
               help="lammps-data: LAMMPS data file (atom_style bond); gsd: HOOMD GSD for OVITO and freud.")
 @click.option("--state", type=click.Choice(["initial", "final", "peak"]), default="initial", show_default=True,
-              help="peak: rebuilt at (eps_p, N_p) and relaxed once (see netfrac.analysis.states).")
+              help="peak: the relaxed state of largest stress, exactly as the run had it.")
 @click.option("--precision", type=click.Choice(["single", "double"]), default="single", show_default=True,
               help="GSD position precision.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
@@ -448,6 +459,21 @@ def campaign_collect(directory, output):
     click.echo(f"wrote {collect(directory, output)}")
 
 
+@campaign.command("migrate")
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.option("--dry-run", is_flag=True, help="Say what would be renamed; change nothing.")
+def campaign_migrate(directory, dry_run):
+    """Rename a campaign folder's runs to the current run ids (after a netfrac
+    whose id scheme changed); the folder's campaign.toml says what each run is."""
+    from ..campaign.migrate import migrate
+
+    spec = _campaign_dir_spec(directory)
+    out = migrate(spec, dry_run=dry_run)
+    verb = "would rename" if dry_run else "renamed"
+    click.echo(f"{directory}: {verb} {out['renamed']} runs, {out['current']} already current, "
+               f"{out['table_rows']} table rows re-labelled, {out['unknown']} files not in the spec left as they are")
+
+
 @main.command()
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("-o", "--output", type=click.Path(file_okay=False), default=None, help="[default: DIRECTORY/report]")
@@ -457,7 +483,9 @@ def campaign_collect(directory, output):
               help="Bootstrap replicates for the d_f and L* intervals (0: none).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
 @click.option("--no-run-pictures", is_flag=True, help="Skip the pictures that read run files (faster).")
-def report(directory, output, formats, n_bootstrap, seed, no_run_pictures):
+@click.option("--stress-convention", type=click.Choice(["paper", "virial"]), default="paper", show_default=True,
+              help="paper: (1/dV) sum f r, as stored; virial: (1/V) sum f r, d times larger (LAMMPS).")
+def report(directory, output, formats, n_bootstrap, seed, no_run_pictures, stress_convention):
     """Write every figure a campaign's data supports, with the fits, and an index.html."""
     from ..analysis.report import write_report
 
@@ -467,7 +495,7 @@ def report(directory, output, formats, n_bootstrap, seed, no_run_pictures):
     if n_bootstrap < 0:
         raise _Exit2("--bootstrap: must be >= 0")
     rep = write_report(directory, output=output, formats=formats or ("png", "pdf"), n_bootstrap=n_bootstrap,
-                       seed=seed, run_pictures=not no_run_pictures)
+                       seed=seed, run_pictures=not no_run_pictures, stress_convention=stress_convention)
     click.echo(f"{len(rep.figures)} figures in {rep.directory}")
     for title, reason in rep.skipped.items():
         click.echo(f"  not drawn: {title}: {reason}")

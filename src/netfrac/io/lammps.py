@@ -81,11 +81,14 @@ def _bad(path, msg):
     return ParameterError("network", f"{path}: {msg}")
 
 
-def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
+def read_lammps_data(path, threshold=None) -> Network:
     """Read a network from a LAMMPS data file.
 
-    ``threshold`` gives the rupture thresholds (one per bond, in canonical order);
-    if ``None`` they are left at zero and must be set by the caller.
+    ``threshold`` gives the rupture thresholds: an array (one per bond, in
+    canonical order) or a function of the bond count returning one (e.g.
+    ``lambda n: draw_thresholds(spec, n, seed)``).  ``None`` reads the
+    geometry only: every threshold is then 1 (a bond breaks at twice its
+    rest length), a placeholder to replace before simulating.
     Raises :class:`~netfrac.errors.ParameterError` naming ``network`` for a
     missing or malformed file.
     """
@@ -187,7 +190,10 @@ def read_lammps_data(path, threshold: np.ndarray | None = None) -> Network:
     rest = np.linalg.norm(bond_vectors_at_rest(box, positions, bonds, shifts), axis=1)
     if np.any(rest <= 0):
         raise _bad(path, "a bond has zero length")
-    thr = np.zeros(len(bonds)) if threshold is None else np.ascontiguousarray(threshold, dtype=np.float64)
+    if threshold is None:
+        thr = np.ones(len(bonds))
+    else:
+        thr = np.ascontiguousarray(threshold(len(bonds)) if callable(threshold) else threshold, dtype=np.float64)
     return Network(
         box=np.ascontiguousarray(box),
         positions=positions,

@@ -1,15 +1,20 @@
 """The run file: one HDF5 file per run.
 
-Layout (format version 1; units are the paper's reduced units, mu = l0 = 1)::
+Layout (format version 2; units are the paper's reduced units, mu = l0 = 1)::
 
     /                    attrs: format="netfrac-run", format_version, netfrac_version,
-                                status, reason, seed, parameters (JSON), complete
+                                status, reason, seed (-1: none, e.g. an imported
+                                network with its own thresholds), parameters (JSON),
+                                stress_convention ("paper"), complete
     /network/            box (d,d), positions (N,d), bonds (M,2) int32,
                          shifts (M,d) int8, rest_length (M,), threshold (M,)
                          attrs: lattice, size, z_max, n_lattice_bonds (N_max), N_in, boundary
-    /records/steps/      one dataset per StepRecord field
+    /records/steps/      one dataset per StepRecord field (stresses in the
+                         paper's convention, see netfrac.mechanics.conventions)
     /records/breaks/     one dataset per BreakRecord field
     /final/              positions, box, intact (bool); attrs: strain
+    /peak/               positions, box, intact of the peak state exactly as the
+                         run had it; attrs: strain, stress (version 2; absent in 1)
     /observables         attrs: the SPEC §6 observables
     /timing              attrs: wall_seconds, relaxations, iterations, local_relaxations
 
@@ -29,11 +34,12 @@ import numpy as np
 
 from .._files import atomic_path
 from ..errors import RunFileError
+from ..mechanics.conventions import STRESS_CONVENTIONS
 from ..network import Network
 from ..results import RunResult
 
 FORMAT = "netfrac-run"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _NETWORK_ARRAYS = ("box", "positions", "bonds", "shifts", "rest_length", "threshold")
 
 
@@ -95,6 +101,7 @@ def write_run(path, result: RunResult) -> Path:
             f.attrs["reason"] = result.reason
             f.attrs["seed"] = int(result.seed)
             f.attrs["parameters"] = json.dumps(result.parameters, sort_keys=True)
+            f.attrs["stress_convention"] = STRESS_CONVENTIONS[0]
             write_network_group(f.create_group("network"), result.network)
             write_records(f, result.steps, result.breaks)
             g = f.create_group("final")
@@ -102,6 +109,12 @@ def write_run(path, result: RunResult) -> Path:
             g.create_dataset("box", data=result.final_box)
             g.create_dataset("intact", data=result.final_intact.astype(bool))
             g.attrs["strain"] = float(result.final_strain)
+            if result.peak is not None:
+                g = f.create_group("peak")
+                for name in ("positions", "box", "intact"):
+                    g.create_dataset(name, data=result.peak[name])
+                g.attrs["strain"] = float(result.peak["strain"])
+                g.attrs["stress"] = float(result.peak["stress"])
             g = f.create_group("observables")
             for k, v in result.observables.items():
                 g.attrs[k] = _attr(v)
@@ -143,6 +156,13 @@ def read_run(path) -> RunResult:
             network = read_network_group(g)
             steps, breaks = read_records(f)
             fin = f["final"]
+            peak = None
+            if "peak" in f:
+                pk = f["peak"]
+                peak = {"positions": np.ascontiguousarray(pk["positions"][()]),
+                        "box": np.ascontiguousarray(pk["box"][()]),
+                        "intact": np.ascontiguousarray(pk["intact"][()].astype(bool)),
+                        "strain": float(pk.attrs["strain"]), "stress": float(pk.attrs["stress"])}
             return RunResult(
                 parameters=json.loads(f.attrs["parameters"]),
                 network=network,
@@ -158,6 +178,7 @@ def read_run(path) -> RunResult:
                 seed=int(f.attrs["seed"]),
                 version=str(f.attrs["netfrac_version"]),
                 timing={k: _obs_value(v) for k, v in f["timing"].attrs.items()},
+                peak=peak,
             )
     except RunFileError:
         raise
@@ -178,6 +199,7 @@ def read_run_summary(path) -> dict:
                 "status": str(f.attrs["status"]),
                 "reason": str(f.attrs["reason"]),
                 "seed": int(f.attrs["seed"]),
+                "dim": int(f["network/box"].shape[0]),
                 "observables": {k: _obs_value(v) for k, v in f["observables"].attrs.items()},
                 "timing": {k: _obs_value(v) for k, v in f["timing"].attrs.items()},
             }

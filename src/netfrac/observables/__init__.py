@@ -2,6 +2,7 @@
 
 from .observables import (
     OBSERVABLE_NAMES,
+    STRESS_OBSERVABLES,
     RunRecords,
     compute_observables,
     damage,
@@ -9,11 +10,13 @@ from .observables import (
     max_stress_drop,
     peak,
     rigidity_strain,
+    undefined_observables,
     work_of_extension,
 )
 
 __all__ = [
     "OBSERVABLE_NAMES",
+    "STRESS_OBSERVABLES",
     "RunRecords",
     "compute_observables",
     "damage",
@@ -21,5 +24,6 @@ __all__ = [
     "max_stress_drop",
     "peak",
     "rigidity_strain",
+    "undefined_observables",
     "work_of_extension",
 ]

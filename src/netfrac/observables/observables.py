@@ -31,6 +31,11 @@ OBSERVABLE_NAMES = (
     "hidden_length",
 )
 
+#: Observables that are a stress or a stress times a strain: they scale with
+#: the stress convention (:mod:`netfrac.mechanics.conventions`); all are
+#: stored in the paper's convention.
+STRESS_OBSERVABLES = ("sigma_c", "delta_sigma_max", "W_f")
+
 
 @dataclass(frozen=True)
 class RunRecords:
@@ -185,4 +190,14 @@ def compute_observables(
         "W_f": work_of_extension(r.step_strain, r.step_stress),
         "hidden_length": hidden_length(eps_p, eps_R, mean_threshold),
     }
+    return out
+
+
+def undefined_observables(n_in: int) -> dict:
+    """The observables of a run that was never loaded (status
+    "not_spanning": the network did not span the loading direction at rest):
+    every one is nan but N_in, so that no ensemble can mistake such a run for
+    one that broke at sigma_c = 0 with N_f = 0."""
+    out = {name: math.nan for name in OBSERVABLE_NAMES}
+    out["N_in"] = int(n_in)
     return out

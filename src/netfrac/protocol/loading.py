@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from ..mechanics.springs import LOAD_AXIS
+from ..mechanics.springs import LOAD_AXIS, stress_tensor
 from ..network import BOUNDARIES
 from .connectivity import connects, spans
 
@@ -56,6 +56,25 @@ class Loading:
         m = new @ np.linalg.inv(box)
         positions[...] = positions @ m.T
         box[...] = new
+
+    def stress_tensor(self, positions: np.ndarray, box: np.ndarray, intact: np.ndarray) -> np.ndarray:
+        """The stress tensor the protocol reports (the paper's convention,
+        :func:`netfrac.mechanics.springs.stress_tensor`), normalized by the
+        volume of the material that carries the load.
+
+        Periodic boundaries: the box volume V.  ``affine-walls``: no bond
+        crosses y, so the material fills only the slab between the walls,
+        of volume V h / L_y with h the current wall separation; with that
+        volume the yy virial equals the summed wall reaction force per unit
+        wall area (divided by d in the paper's convention), whereas the box
+        volume would report it low by h / L_y = (L - 1) / L.
+        """
+        sigma = stress_tensor(positions, box, self.network, intact)
+        if self.network.boundary == "affine-walls":
+            bottom, top = self.network.walls
+            h = float(positions[top[0], LOAD_AXIS] - positions[bottom[0], LOAD_AXIS])
+            sigma *= float(box[LOAD_AXIS, LOAD_AXIS]) / h
+        return sigma
 
     def spans(self, intact: np.ndarray) -> bool:
         """The failure criterion (SPEC §5.5): True while the network still

@@ -17,7 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import ParameterError
-from ..mechanics import bond_ratio, max_ratio, stress_tensor
+from ..mechanics import bond_ratio, max_ratio
 from ..minimize import FireOptions, relax
 from ..minimize.active import ActiveRegion, ActiveRegionOptions
 from ..minimize.fire import RelaxResult, Workspace
@@ -164,6 +164,29 @@ class ProtocolState:
     end: EndRecord | None = None
     #: relaxations after breaks accepted on an active region alone (no global fallback)
     local_relaxations: int = 0
+    #: the peak state (see :func:`netfrac.observables.peak`): the relaxed state
+    #: of largest sigma visited so far (earliest on ties), kept exactly as the
+    #: run had it so that exports of the peak are the run's own peak
+    peak_stress: float = -math.inf
+    peak_strain: float = 0.0
+    peak_positions: np.ndarray | None = None
+    peak_box: np.ndarray | None = None
+    peak_intact: np.ndarray | None = None
+
+    def note_relaxed(self, stress: float) -> None:
+        """Offer the current relaxed state as the peak: kept when its stress
+        exceeds every earlier one (the rule of :func:`netfrac.observables.peak`)."""
+        if stress > self.peak_stress:
+            self.peak_stress = stress
+            self.peak_strain = self.strain
+            if self.peak_positions is None or self.peak_positions.shape != self.positions.shape:
+                self.peak_positions = self.positions.copy()
+                self.peak_box = self.box.copy()
+                self.peak_intact = self.intact.copy()
+            else:
+                self.peak_positions[...] = self.positions
+                self.peak_box[...] = self.box
+                self.peak_intact[...] = self.intact
 
     @classmethod
     def at_rest(cls, network) -> "ProtocolState":
@@ -218,7 +241,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         return res
 
     def sigma() -> float:
-        return float(stress_tensor(st.positions, st.box, network, st.intact)[a, b])
+        return float(loading.stress_tensor(st.positions, st.box, st.intact)[a, b])
 
     if st.end is not None:  # resumed from the last step record of a finished run
         yield st.end
@@ -229,9 +252,15 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             yield _not_converged(res, "at rest")
             return
         st.started = True
-        yield StepRecord(st.strain, sigma(), sigma(), res.energy, st.n_broken, res.iterations, 0, 0)
+        s0 = sigma()
+        st.note_relaxed(s0)
         if not loading.spans(st.intact):
-            yield EndRecord("completed", "the network does not span the loading direction at rest")
+            # never loaded, so never broke: its own status, so that no
+            # ensemble pools it as a run with N_f = 0 and sigma_c = 0
+            st.end = EndRecord("not_spanning", "the network does not span the loading direction at rest")
+        yield StepRecord(st.strain, s0, s0, res.energy, st.n_broken, res.iterations, 0, 0)
+        if st.end is not None:
+            yield st.end
             return
 
     base = opts.strain_step
@@ -247,6 +276,8 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
             return
         d_eps = onset.next_step(st.strain, lambda bond: bond_ratio(st.positions, st.box, network, bond))
+        # the last step ends exactly at max_strain, never past it
+        d_eps = min(d_eps, opts.max_strain - st.strain)
         saved_positions = st.positions.copy()
         saved_box = st.box.copy()
         new_strain = st.strain + d_eps
@@ -267,6 +298,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         if n_over == 0:
             st.strain = new_strain
             s = sigma()
+            st.note_relaxed(s)
             yield StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations, n_rejected, rejected_iterations)
             n_rejected = rejected_iterations = 0
             continue
@@ -282,6 +314,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         st.strain = new_strain
         step_iterations = res.iterations
         stress_pre = sigma()
+        st.note_relaxed(stress_pre)
         stress_now = stress_pre
         energy_now = res.energy
         end = None
@@ -299,6 +332,8 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             else:
                 res = do_relax()
             stress_after = sigma()
+            if res.converged:
+                st.note_relaxed(stress_after)
             yield BreakRecord(st.strain, best, r_max, stress_now, stress_after, res.iterations, st.n_broken)
             stress_now = stress_after
             energy_now = res.energy
