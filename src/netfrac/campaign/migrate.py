@@ -81,7 +81,7 @@ def _relabel_table(path: Path, old_to_task: dict, current: set, dry_run: bool) -
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .runner import _cell
+    from .table import _cell
 
     rows = pq.read_table(path).to_pylist()
     n = 0
