@@ -32,6 +32,8 @@ def stats(name):
 def fmt(m, s, digits=3):
     if m is None or not math.isfinite(m):
         return "-"
+    if s is None or not math.isfinite(s):  # one run: no spread to give
+        return f"{m:.{digits}g}"
     return f"{m:.{digits}g} ± {s:.1g}"
 
 
@@ -48,13 +50,14 @@ def fig1(name="fig1"):
     out = [f"### Item 1: fixed size ({name}, L = %s)\n" % ", ".join(sorted({f"{x:g}" for x in st.keys["L"]}))]
     obs = ("n_f", "hidden_length", "W_f", "sigma_c", "eps_p", "eps_R", "delta_sigma_max", "wall_seconds")
     for lam in sorted(set(st.keys["lambda"])):
-        out.append(f"\nlambda = {lam:g} (mean ± standard error over configurations; n = runs per point)\n")
-        out.append("| p | n | " + " | ".join(obs) + " |")
+        out.append(f"\nlambda = {lam:g} (mean ± standard error over configurations; runs = used of all, "
+                   "and those left out by reason; stresses in the paper's convention, the virial is 2x)\n")
+        out.append("| p | runs | " + " | ".join(obs) + " |")
         out.append("|---" * (len(obs) + 2) + "|")
         idx = st.where(**{"lambda": lam})
         for g in idx[np.argsort(st.keys["p"][idx].astype(float))]:
             cells = [fmt(st.mean[o][g], st.sem[o][g]) for o in obs]
-            out.append(f"| {float(st.keys['p'][g]):g} | {int(st.count['n_f'][g])} | " + " | ".join(cells) + " |")
+            out.append(f"| {float(st.keys['p'][g]):g} | {st.accounting(g)} | " + " | ".join(cells) + " |")
         # location of the maxima
         ps = st.keys["p"][idx].astype(float)
         for o in ("n_f", "W_f"):
@@ -129,7 +132,8 @@ def topologies():
             z = [float(st.keys["p"][g]) * uc.z_max for g in idx]
             nf = [st.mean["n_f"][g] for g in idx]
             k = int(np.nanargmax(nf))
-            cells = ", ".join(f"<z> {zz:.2f}: {fmt(st.mean['n_f'][g], st.sem['n_f'][g])}" for zz, g in zip(z, idx))
+            cells = "; ".join(f"<z> {zz:.2f}: {fmt(st.mean['n_f'][g], st.sem['n_f'][g])} ({st.accounting(g)})"
+                              for zz, g in zip(z, idx))
             out.append(f"- {lat} (z_iso = 2d = {2 * uc.dim}, L = {int(float(st.keys['L'][idx[0]]))}): "
                        f"n_f maximal at <z> = {z[k]:.2f}; {cells}")
     return "\n".join(out) + "\n"
