@@ -42,7 +42,7 @@ class RunResult:
     steps:       per-step columns (see :class:`~netfrac.protocol.StepRecord`).
     breaks:      per-break columns (see :class:`~netfrac.protocol.BreakRecord`).
     final_positions, final_box, final_intact, final_strain: last state.
-    observables: SPEC §6 observables (see :mod:`netfrac.observables`).
+    observables: docs/model.md §6 observables (see :mod:`netfrac.observables`).
     status, reason: one of :data:`STATUSES` and why.
     peak: the relaxed state of largest stress exactly as the run had it
         (keys positions, box, intact, strain, stress; see

@@ -2,7 +2,7 @@
 
 An avalanche is the set of bonds that break at one strain step: the
 protocol holds the strain fixed while it breaks bonds one at a time and
-relaxes after each (SPEC §5), so every break of one avalanche carries the
+relaxes after each (docs/model.md §5), so every break of one avalanche carries the
 same ``strain`` in the run's ``breaks`` records, and consecutive
 avalanches carry increasing strains.  Its size s is the number of bonds
 broken.  The last avalanche of a run that failed is the one that

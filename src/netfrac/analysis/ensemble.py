@@ -1,4 +1,4 @@
-"""Ensemble statistics over configurations (SPEC §7).
+"""Ensemble statistics over configurations (docs/model.md §7).
 
 A *parameter set* is one combination of the campaign table's parameter
 columns (:data:`PARAMETER_COLUMNS`: lattice, L, p, dilution, boundary,
@@ -336,14 +336,14 @@ class Series:
 def ensemble_stats(table, *, by: Sequence[str] = PARAMETER_COLUMNS, observables: Sequence[str] = OBSERVABLE_NAMES,
                    statuses: Sequence[str] | None = ("completed",), stress_convention: str = "paper") -> EnsembleStats:
     """Mean, standard deviation, standard error and count of each
-    observable for each parameter set (SPEC §7).
+    observable for each parameter set (docs/model.md §7).
 
     Parameters
     ----------
     table : the campaign table (anything :func:`read_table` takes).
     by : parameter columns that define a set; runs equal in all of them are
         configurations of one set.
-    observables : table columns to summarize (default: every SPEC §6 observable present).
+    observables : table columns to summarize (default: every docs/model.md §6 observable present).
     statuses : run statuses that enter the statistics (``None``: all).
     stress_convention : "paper" (stored) or "virial" (see :func:`in_convention`).
     """

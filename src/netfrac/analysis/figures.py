@@ -1,4 +1,4 @@
-"""The paper's figure types from a campaign's ensemble statistics (SPEC §8).
+"""The paper's figure types from a campaign's ensemble statistics (docs/model.md §8).
 
 Each function returns a matplotlib Figure (Agg backend) and saves it when
 given a path (PNG or PDF by suffix).  Artists carry a ``gid`` so callers can

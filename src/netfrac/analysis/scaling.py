@@ -1,4 +1,4 @@
-"""Scaling analysis across system sizes (SPEC §7), with uncertainties.
+"""Scaling analysis across system sizes (docs/model.md §7), with uncertainties.
 
 Every fit returns a :class:`Fit`: the parameters, their standard errors and
 covariance, chi^2, the degrees of freedom and the Akaike information
@@ -435,7 +435,7 @@ def _extremum_core(L, y, sigma, kind, window):
 
 def extremum(L, y, *, sigma=None, kind: str = "auto", window: int = 5, samples: Sequence[np.ndarray] | None = None,
              n_bootstrap: int = 0, seed: int = 0) -> Extremum:
-    """Locate the extremum L* of y(L) (SPEC §7: the minimum or maximum of
+    """Locate the extremum L* of y(L) (docs/model.md §7: the minimum or maximum of
     Delta sigma_max(L), where brittleness sets in).
 
     Parameters

@@ -19,7 +19,7 @@ One frame per state.  What a frame holds:
   bond strain s = (l - l0) / l0 (geometric, also for broken bonds),
   ``ratio`` = s / lambda_i (a bond breaks when it exceeds 1), ``tension``
   t = mu (l - l0) / l0 (mu = 1) for intact bonds and 0 for broken ones
-  (SPEC §2; the force chains), ``threshold``,
+  (docs/model.md §2; the force chains), ``threshold``,
   ``rest_length``, and any extra arrays the caller gives (e.g. the break
   order).
 - ``log/*`` (global attributes in OVITO): ``strain``, ``stress``,

@@ -58,7 +58,7 @@ class UnitCell:
     bonds : tuples ``(a, b, offset)``; each lattice bond listed exactly once.
     z_max : coordination number of the undiluted lattice.
     cells_per_size : maps the user's size L to the number of cells along each
-        axis (SPEC §1 fixes how many nodes "L" means for each lattice).
+        axis (docs/model.md §1 fixes how many nodes "L" means for each lattice).
     size_rule : checks L and returns an error message, or ``None`` if L is fine.
     """
 
@@ -190,7 +190,7 @@ def _triangular() -> UnitCell:
 
     Rectangular cell 1 x sqrt(3) with two nodes, (0, 0) and (1/2, sqrt(3)/2):
     rows at spacing sqrt(3)/2, odd rows shifted by 1/2.  L x L/2 cells, box
-    L x L sqrt(3)/2 (SPEC §1).
+    L x L sqrt(3)/2 (docs/model.md §1).
     """
     # Rectangular cell of two rows: row 0 at y = 0, row 1 at y = sqrt(3)/2
     # shifted by 1/2, so L x L nodes need L/2 cells along y (L even).

@@ -1,4 +1,4 @@
-"""Energy, forces and stress of a spring network (SPEC §2)."""
+"""Energy, forces and stress of a spring network (docs/model.md §2)."""
 
 from .springs import (
     bond_ratio,

@@ -1,4 +1,4 @@
-"""Public mechanics API over plain arrays (SPEC §2).
+"""Public mechanics API over plain arrays (docs/model.md §2).
 
 Each function takes ``(positions, box, network, intact)``: the current node
 positions and box matrix (they change with strain and relaxation), the

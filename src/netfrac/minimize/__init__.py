@@ -1,4 +1,4 @@
-"""Energy minimization behind one result type (SPEC §4)."""
+"""Energy minimization behind one result type (docs/model.md §4)."""
 
 from .fire import FireOptions, RelaxResult, relax
 

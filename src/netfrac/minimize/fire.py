@@ -1,4 +1,4 @@
-"""FIRE energy minimization (SPEC §4) and the one relaxation result type."""
+"""FIRE energy minimization (docs/model.md §4) and the one relaxation result type."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 
 
-#: Boundary conditions (SPEC §3).  "periodic": periodic in every direction;
+#: Boundary conditions (docs/model.md §3).  "periodic": periodic in every direction;
 #: "free-x": no bond crosses the x boundary; "constant-area": periodic, with
 #: the transverse box shrinking to keep the area (volume) constant;
 #: "affine-walls": no bond crosses y, the bottom and top rows of nodes are
@@ -18,7 +18,7 @@ BOUNDARIES = ("periodic", "free-x", "constant-area", "affine-walls")
 
 @dataclass(frozen=True)
 class Network:
-    """A spring network in a periodic box (SPEC §1).
+    """A spring network in a periodic box (docs/model.md §1).
 
     All arrays are contiguous with fixed dtypes, so every kernel is compiled
     for one signature only:

@@ -23,7 +23,7 @@ THRESHOLD_KINDS = ("constant", "uniform", "weibull")
 
 @dataclass(frozen=True, kw_only=True)
 class ThresholdSpec:
-    """Rupture thresholds lambda_i (SPEC §1).
+    """Rupture thresholds lambda_i (docs/model.md §1).
 
     ``kind="constant"``: every bond has ``value``.
     ``kind="uniform"``: lambda_i uniform on [``minimum``, ``maximum``].

@@ -1,4 +1,4 @@
-"""Observables of one run (SPEC §6), pure functions of the records."""
+"""Observables of one run (docs/model.md §6), pure functions of the records."""
 
 from .observables import (
     OBSERVABLE_NAMES,

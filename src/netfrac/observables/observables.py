@@ -1,4 +1,4 @@
-"""Observables of one run (SPEC §6), each a pure function of the records.
+"""Observables of one run (docs/model.md §6), each a pure function of the records.
 
 Every observable has one home here, with its definition in the paper's terms
 (Dussi, Tauber & van der Gucht, "Athermal fracture of elastic networks",
@@ -164,7 +164,7 @@ def compute_observables(
     rigidity_threshold: float = 1e-4,
     slope_threshold: float = 0.0,
 ) -> dict:
-    """All observables of SPEC §6 as a dict keyed by :data:`OBSERVABLE_NAMES`.
+    """All observables of docs/model.md §6 as a dict keyed by :data:`OBSERVABLE_NAMES`.
 
     ``failed`` says whether the run reached failure; N_f, n_f and eps_f are
     nan otherwise (a run stopped early has not failed), and W_f then

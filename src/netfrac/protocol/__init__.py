@@ -1,4 +1,4 @@
-"""Strain stepping, breaking and failure (SPEC §5); yields records, does no I/O."""
+"""Strain stepping, breaking and failure (docs/model.md §5); yields records, does no I/O."""
 
 from .connectivity import spans
 from .quasistatic import ProtocolOptions, ProtocolState, quasistatic

@@ -10,7 +10,7 @@ from ._connectivity import connected, rejoined, wraps
 def spans(network, intact: np.ndarray, axis: int = 1) -> bool:
     """True while some cluster of intact bonds wraps the periodic box along
     ``axis`` (the loading direction, y).  The network has failed, "broken in
-    two parts" in the paper's words, when this is False (SPEC §5.5).
+    two parts" in the paper's words, when this is False (docs/model.md §5, step 5).
 
     Connectivity is topological: it changes only when a bond breaks, so the
     protocol checks it after every break, never gated on the stress.

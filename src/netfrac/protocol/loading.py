@@ -1,5 +1,5 @@
 """Loading and boundaries: how the box and the nodes follow an imposed strain
-(SPEC §3), which stress component is measured, and what "failed" means.
+(docs/model.md §3), which stress component is measured, and what "failed" means.
 
 A strain change rescales the box and maps every node affinely,
 x -> H(eps_new) H(eps_old)^-1 x; the relaxation then removes the non-affine
@@ -77,7 +77,7 @@ class Loading:
         return sigma
 
     def spans(self, intact: np.ndarray) -> bool:
-        """The failure criterion (SPEC §5.5): True while the network still
+        """The failure criterion (docs/model.md §5, step 5): True while the network still
         holds together across the loading direction.  Periodic y: some
         cluster of intact bonds wraps y.  ``affine-walls``: some cluster
         connects the bottom wall to the top wall."""

@@ -1,11 +1,11 @@
 """How the protocol picks the next strain step, and so where it locates the
-onset of each avalanche (SPEC §5, steps 3-4).
+onset of each avalanche (docs/model.md §5, steps 3-4).
 
 Both strategies share the contract: the strain never jumps over an onset by
 more than d_eps_min when a step must be refined (two or more bonds over
 threshold, or the top one over by more than ``max_overshoot``).
 
-- :class:`DecadeRefinement` is SPEC §5 literally: undo the step and divide
+- :class:`DecadeRefinement` is docs/model.md §5 literally: undo the step and divide
   d_eps by 10, never below d_eps_min (the last division is clamped to
   d_eps_min when base / d_eps_min is not a power of 10); a refined step stays
   refined until the next break, so the onset is approached from below

@@ -1,4 +1,4 @@
-"""Records the protocol emits (SPEC §5), one dataclass per kind.
+"""Records the protocol emits (docs/model.md §5), one dataclass per kind.
 
 Field names are the paper's quantities; the run file stores each field as one
 column, so these classes are also the schema of ``/records`` in the run file.
