@@ -1,5 +1,8 @@
 """Checkpoint and resume: a resumed run equals its uninterrupted twin; the
-checkpoint carries every field of ProtocolState and refuses other schemas."""
+checkpoint carries every field of ProtocolState and refuses other schemas;
+the network goes to a sidecar written once per run; checksums catch a
+flipped bit and a sidecar of another run.  (Resuming inside avalanches and
+``should_stop``: tests/test_resume_avalanche.py.)"""
 
 import dataclasses
 import json
@@ -15,6 +18,7 @@ from netfrac import __version__
 from netfrac.errors import RunFileError
 from netfrac.io import checkpoint as checkpoint_module
 from netfrac.io import checkpoint_path, read_checkpoint, write_checkpoint
+from netfrac.io.checkpoint import checkpoint_files, network_digest, network_path
 from netfrac.network import NetworkSpec, ThresholdSpec
 from netfrac.protocol import BreakRecord, EndRecord, ProtocolOptions, ProtocolState, StepRecord
 from netfrac.results import empty_columns
@@ -309,3 +313,163 @@ def test_a_checkpoint_of_another_schema_version_is_refused(tmp_path, chain, writ
     assert f"reads schema version {checkpoint_module.SCHEMA_VERSION} only" in msg
     assert f"netfrac {__version__}" in msg
     assert (f"netfrac {written_by}" if written_by else "an earlier netfrac") in msg
+
+
+# -- the network sidecar and the checksums -------------------------------------
+
+
+def _checkpointed_run(folder, spec=SPEC, max_breaks=12):
+    """A short run checkpointed at every break; returns (checkpoint, sidecar)."""
+    run = folder / "run.h5"
+    ckpt = checkpoint_path(run)
+    simulate(spec, ProtocolOptions(max_breaks=max_breaks),
+             checkpoint=Checkpointing(path=ckpt, every_breaks=1, every_seconds=None))
+    return ckpt, network_path(ckpt)
+
+
+def test_the_network_sidecar_is_written_once_per_run(tmp_path):
+    """The static network goes to ``RUN.h5.net`` at the first checkpoint and
+    is never rewritten (same inode and mtime at every later checkpoint, of
+    which there are many); the checkpoints hold no network, only the state
+    and records, and name the sidecar's hash.
+
+    Catches: rewriting the sidecar at every checkpoint (the
+    ``_stored_network_digest(path) == digest`` early return dropped from
+    ``write_network_file``: each atomic rewrite is a new inode)."""
+    run = tmp_path / "run.h5"
+    ckpt = checkpoint_path(run)
+    net = network_path(ckpt)
+    assert net == tmp_path / "run.h5.net" and checkpoint_files(run) == [ckpt, net]
+    sidecar, checkpoints = set(), set()
+
+    def watch(record, state):
+        if ckpt.exists():
+            st_net, st_ckpt = net.stat(), ckpt.stat()
+            sidecar.add((st_net.st_ino, st_net.st_mtime_ns))
+            checkpoints.add((st_ckpt.st_ino, st_ckpt.st_mtime_ns))
+
+    simulate(SPEC, ProtocolOptions(max_breaks=15), observers=[watch],
+             checkpoint=Checkpointing(path=ckpt, every_breaks=1, every_seconds=None))
+    assert len(checkpoints) >= 10
+    assert len(sidecar) == 1
+    with h5py.File(ckpt, "r") as f:
+        assert "network" not in f
+        digest = f.attrs["network_sha256"]
+    with h5py.File(net, "r") as f:
+        assert f.attrs["network_sha256"] == digest
+    network = read_checkpoint(ckpt)[1]
+    assert network_digest(network) == digest
+
+
+def test_a_sidecar_of_another_run_or_none_is_refused(tmp_path):
+    """A checkpoint whose sidecar holds another network (same name, another
+    run's file) is refused, and so is one whose sidecar is missing: one line
+    naming the checkpoint.
+
+    Catches: reading the sidecar without comparing its hash with the
+    checkpoint's (the ``stored != digest`` check dropped from
+    ``_read_network_file``)."""
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()
+    ckpt, net = _checkpointed_run(tmp_path / "a")
+    _, other = _checkpointed_run(tmp_path / "b", spec=NetworkSpec(size=12, occupation=0.7, seed=4,
+                                                                  threshold=SPEC.threshold))
+    other.replace(net)
+    with pytest.raises(RunFileError, match="belongs to another run") as exc:
+        read_checkpoint(ckpt)
+    assert str(ckpt) in str(exc.value) and "\n" not in str(exc.value)
+    net.unlink()
+    with pytest.raises(RunFileError, match="is missing"):
+        read_checkpoint(ckpt)
+
+
+def _flip_bit(path, offset, bit=1):
+    with open(path, "r+b") as fh:
+        fh.seek(offset)
+        byte = fh.read(1)[0]
+        fh.seek(offset)
+        fh.write(bytes([byte ^ (1 << bit)]))
+
+
+def _data_offset(path, name):
+    """A byte in the middle of dataset ``name``'s data (chunked or contiguous)."""
+    with h5py.File(path, "r") as f:
+        ds = f[name]
+        if ds.chunks is None:
+            return ds.id.get_offset() + ds.id.get_storage_size() // 2
+        info = ds.id.get_chunk_info(0)
+        return info.byte_offset + info.size // 2
+
+
+@pytest.mark.parametrize("name", ["state/positions", "state/intact", "records/breaks/bond", "records/steps/stress"])
+def test_a_flipped_bit_in_a_checkpoint_dataset_is_detected(tmp_path, name):
+    """One flipped bit in the data of any checkpoint dataset (state or
+    records) makes the read fail with "corrupt checkpoint", not a resume
+    from a silently different state.
+
+    Catches: datasets written without the Fletcher-32 filter
+    (``fletcher32=False`` in ``_dataset``: the flipped value is read back)."""
+    ckpt, _ = _checkpointed_run(tmp_path)
+    read_checkpoint(ckpt)  # sound before
+    _flip_bit(ckpt, _data_offset(ckpt, name))
+    with pytest.raises(RunFileError, match="corrupt checkpoint") as exc:
+        read_checkpoint(ckpt)
+    assert str(ckpt) in str(exc.value)
+
+
+def test_a_flipped_bit_in_a_checkpoint_attribute_is_detected(tmp_path):
+    """One flipped bit in the JSON of the state's scalar fields (a digit of
+    n_broken turned into another digit, still valid JSON) is caught by the
+    attributes' sha256.
+
+    Catches: not verifying ``attrs_sha256`` on reading (the comparison with
+    ``_attrs_digest(f)`` dropped from ``read_checkpoint``)."""
+    ckpt, _ = _checkpointed_run(tmp_path)
+    state = read_checkpoint(ckpt)[4]
+    needle = f'"n_broken": {state.n_broken},'.encode()
+    raw = ckpt.read_bytes()
+    assert raw.count(needle) == 1
+    _flip_bit(ckpt, raw.index(needle) + len(b'"n_broken": '), bit=2)  # "1" -> "5"
+    with pytest.raises(RunFileError, match="corrupt checkpoint"):
+        read_checkpoint(ckpt)
+
+
+@pytest.mark.parametrize("how", ["bit flip", "edited in place"])
+def test_a_damaged_sidecar_is_refused(tmp_path, how):
+    """A sidecar whose network data changed while its stored hash still
+    matches the checkpoint's (a flipped bit; or the thresholds rewritten in
+    place through h5py) is refused as a corrupt network file.
+
+    Catches: reading the sidecar's network with no check at all (whichever
+    layer checks it: the run file's dataset checksums or the checkpoint's
+    re-hash of the network read; with both dropped, the run resumes on other
+    thresholds)."""
+    ckpt, net = _checkpointed_run(tmp_path)
+    if how == "bit flip":
+        _flip_bit(net, _data_offset(net, "network/threshold"))
+    else:
+        with h5py.File(net, "r+") as f:
+            f["network/threshold"][5] = f["network/threshold"][5] * 1.5
+    with pytest.raises(RunFileError, match="corrupt network file"):
+        read_checkpoint(ckpt)
+
+
+def test_the_network_read_must_hash_to_the_checkpoints_digest(tmp_path, monkeypatch):
+    """Whatever the network group reader returns, the checkpoint re-hashes it
+    and refuses a network other than the one it was written with (here a
+    reader that hands back one threshold changed, as an undetected damage
+    below the checkpoint layer would).
+
+    Catches: trusting the sidecar's stored hash without re-hashing its
+    content (the ``network_digest(network) != digest`` check dropped from
+    ``_read_network_file``)."""
+    ckpt, _ = _checkpointed_run(tmp_path)
+    honest = checkpoint_module.read_network_group
+
+    def damaged(g):
+        net = honest(g)
+        net.threshold[5] *= 1.5
+        return net
+
+    monkeypatch.setattr(checkpoint_module, "read_network_group", damaged)
+    with pytest.raises(RunFileError, match="corrupt network file .*does not match its sha256"):
+        read_checkpoint(ckpt)

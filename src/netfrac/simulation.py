@@ -7,8 +7,10 @@ This is the Python API the CLI wraps::
     print(result.observables["sigma_c"])
     write_run("run.h5", result)
 
-Long runs can checkpoint (:class:`Checkpointing`) and :func:`resume` after a
-kill; the resumed run's records are identical to an uninterrupted run's.
+Long runs can checkpoint (:class:`Checkpointing`) at any record, inside
+avalanches too, and :func:`resume` after a kill; the resumed run's records
+are identical to an uninterrupted run's.  ``should_stop`` stops a run at the
+next record, after writing a checkpoint, with :class:`~netfrac.errors.RunInterrupted`.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from . import __version__
+from .errors import RunInterrupted
 from .network import Network, NetworkSpec, build_network
 from .observables import RunRecords, compute_observables, undefined_observables
 from .protocol import BreakRecord, EndRecord, ProtocolOptions, ProtocolState, StepRecord, quasistatic
@@ -29,10 +32,12 @@ Observer = Callable[[object, ProtocolState], None]
 
 @dataclass(frozen=True, kw_only=True)
 class Checkpointing:
-    """Write a checkpoint to ``path`` at the first step record after
-    ``every_breaks`` more bonds broke or ``every_seconds`` passed (either;
-    ``None`` disables that trigger).  Checkpoints are taken only at step
-    records, where the protocol state is complete."""
+    """Write a checkpoint to ``path`` at the first record (step or break,
+    inside an avalanche too: the protocol state is complete at every record)
+    after ``every_breaks`` more bonds broke or ``every_seconds`` passed
+    (either; ``None`` disables that trigger).  The network goes to a sidecar
+    next to ``path`` once per run (:func:`netfrac.io.checkpoint.network_path`);
+    :func:`netfrac.io.checkpoint.checkpoint_files` lists both files."""
 
     path: Path
     every_breaks: int | None = 50
@@ -47,6 +52,7 @@ def simulate(
     source: dict | None = None,
     observers: Iterable[Observer] = (),
     checkpoint: Checkpointing | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> RunResult:
     """Run the quasi-static protocol on the network of ``spec`` to failure.
 
@@ -59,6 +65,12 @@ def simulate(
     ``network`` is ``build_network(spec)``, built ahead by the caller).  Each observer is called as
     ``observer(record, state)`` for every record the protocol yields.  The
     result is a pure function of (spec, options, network).
+
+    ``should_stop`` is polled after every record but the final EndRecord (after the
+    observers and any due checkpoint); when it returns True the run stops
+    there: a checkpoint is written (when ``checkpoint`` is set) and
+    :class:`~netfrac.errors.RunInterrupted` is raised, its ``checkpoint`` the
+    path written (or None).  :func:`resume` continues it bit for bit.
     """
     if network is None or (source or {}).get("kind") == "generated":
         # source kind "generated": the caller built ``network`` from ``spec`` ahead
@@ -67,7 +79,8 @@ def simulate(
     else:
         parameters = {"network": given_network_parameters(network), "source": source or {"kind": "given"}}
     parameters["protocol"] = options.to_dict()
-    return _drive(parameters, network, options, ProtocolState.at_rest(network), [], [], 0.0, observers, checkpoint)
+    return _drive(parameters, network, options, ProtocolState.at_rest(network), [], [], 0.0, observers, checkpoint,
+                  should_stop)
 
 
 def given_network_parameters(network: Network) -> dict:
@@ -100,14 +113,16 @@ def run_seed_of(parameters: dict) -> int:
     return int(parameters.get("source", {}).get("threshold_seed", -1))
 
 
-def resume(checkpoint_file, *, observers: Iterable[Observer] = (), checkpoint: Checkpointing | None = None) -> RunResult:
-    """Continue the run saved in ``checkpoint_file`` to its end."""
+def resume(checkpoint_file, *, observers: Iterable[Observer] = (), checkpoint: Checkpointing | None = None,
+           should_stop: Callable[[], bool] | None = None) -> RunResult:
+    """Continue the run saved in ``checkpoint_file`` (and its network
+    sidecar) to its end; ``checkpoint`` and ``should_stop`` as for :func:`simulate`."""
     from .io.checkpoint import read_checkpoint
 
     parameters, network, steps, breaks, state, elapsed = read_checkpoint(checkpoint_file)
     options = ProtocolOptions.from_dict(parameters["protocol"])
     return _drive(parameters, network, options, state, _records(steps, StepRecord), _records(breaks, BreakRecord),
-                  elapsed, observers, checkpoint)
+                  elapsed, observers, checkpoint, should_stop)
 
 
 def _records(columns: dict, cls) -> list:
@@ -116,10 +131,25 @@ def _records(columns: dict, cls) -> list:
     return [cls(*(t(v) for t, v in zip(types, row))) for row in zip(*(columns[n] for n in names))]
 
 
-def _drive(parameters, network, options, state, steps, breaks, elapsed0, observers, checkpoint) -> RunResult:
+def _drive(parameters, network, options, state, steps, breaks, elapsed0, observers, checkpoint,
+           should_stop=None) -> RunResult:
     observers = list(observers)
     t0 = time.perf_counter()
     last_ckpt_time, last_ckpt_broken = t0, state.n_broken
+    network_sha256 = None  # computed at the first checkpoint, once per run
+
+    def write(now) -> Path:
+        nonlocal network_sha256
+        from .io.checkpoint import network_digest, write_checkpoint
+
+        if network_sha256 is None:
+            network_sha256 = network_digest(network)
+        return write_checkpoint(
+            checkpoint.path, parameters=parameters, network=network,
+            steps=records_to_columns(steps, StepRecord), breaks=records_to_columns(breaks, BreakRecord),
+            state=state, elapsed=elapsed0 + now - t0, network_sha256=network_sha256,
+        )
+
     end = EndRecord("failed", "the protocol ended without a final record")
     for rec in quasistatic(network, options, state):
         if isinstance(rec, StepRecord):
@@ -130,19 +160,20 @@ def _drive(parameters, network, options, state, steps, breaks, elapsed0, observe
             end = rec
         for obs in observers:
             obs(rec, state)
-        if checkpoint is not None and isinstance(rec, StepRecord) and state.end is None:
+        if isinstance(rec, EndRecord):
+            continue  # the protocol's last record: nothing left to save or stop
+        written = None
+        if checkpoint is not None and state.end is None:
             now = time.perf_counter()
             due_breaks = checkpoint.every_breaks is not None and state.n_broken - last_ckpt_broken >= checkpoint.every_breaks
             due_time = checkpoint.every_seconds is not None and now - last_ckpt_time >= checkpoint.every_seconds
             if due_breaks or due_time:
-                from .io.checkpoint import write_checkpoint
-
-                write_checkpoint(
-                    checkpoint.path, parameters=parameters, network=network,
-                    steps=records_to_columns(steps, StepRecord), breaks=records_to_columns(breaks, BreakRecord),
-                    state=state, elapsed=elapsed0 + now - t0,
-                )
+                written = write(now)
                 last_ckpt_time, last_ckpt_broken = now, state.n_broken
+        if should_stop is not None and should_stop():
+            if checkpoint is not None and written is None:
+                written = write(time.perf_counter())
+            raise RunInterrupted(written)
     wall = elapsed0 + time.perf_counter() - t0
     step_cols = records_to_columns(steps, StepRecord)
     break_cols = records_to_columns(breaks, BreakRecord)

@@ -1,19 +1,40 @@
-"""Checkpoints of a run in progress (HDF5 sidecar ``RUN.h5.ckpt``).
+"""Checkpoints of a run in progress: ``RUN.h5.ckpt`` and its network ``RUN.h5.net``.
 
 A checkpoint holds what :func:`netfrac.simulation.simulate` needs to carry on
-exactly where it was: the parameters, the network arrays, the records so far,
-and the :class:`~netfrac.protocol.ProtocolState` at a step record.  Written
-atomically; the ``complete`` attribute is written last.
+exactly where it was: the parameters, the records so far, and the
+:class:`~netfrac.protocol.ProtocolState` at a record (a step record or a
+break record inside an avalanche: the state is complete at both).  The
+static network, the bulk of the data (about 100 MB at L = 1024), lives in a
+sidecar file written once per run, not in every checkpoint: the checkpoint
+stores the network's content hash, and a sidecar whose hash differs is
+refused.  Both files are written atomically; the ``complete`` attribute is
+written last.  :func:`checkpoint_files` lists both files of a run, for the
+code that deletes them once the run file is written.
 
-Layout (schema version 2)::
+Checkpoint layout (schema version 3)::
 
     /            attrs: format="netfrac-checkpoint", schema_version, netfrac_version,
-                        parameters (JSON), elapsed, complete
-    /network/    the static network (as in the run file)
+                        parameters (JSON), elapsed, network_file (the sidecar's name),
+                        network_sha256, attrs_sha256, complete
     /records/    steps/ and breaks/, one dataset per record field
     /state/      one dataset per array field of ProtocolState that is not None
                  attrs: arrays (JSON {field: dtype string, or null for None}),
                         values (JSON {field: value} for every other field)
+
+Network sidecar layout::
+
+    /            attrs: format="netfrac-checkpoint-network", netfrac_version,
+                        network_sha256, complete
+    /network/    the static network (as in the run file)
+
+Checksums: every dataset of the checkpoint is chunked with HDF5's Fletcher-32
+filter (a flipped bit in its data fails the read); ``attrs_sha256`` is the
+SHA-256 of every other attribute (root and ``/state``) and of every
+dataset's path, dtype and shape, in canonical JSON; the sidecar's network is
+re-hashed on reading and compared with both files' ``network_sha256``
+(:func:`network_digest`: SHA-256 over every compared field of the Network).
+A mismatch is a :class:`RunFileError` ("corrupt checkpoint", "corrupt
+network file", or "belongs to another run").
 
 The state is written and read by iterating ``dataclasses.fields(ProtocolState)``,
 so a field added to ProtocolState is checkpointed without a change here, as
@@ -21,15 +42,17 @@ long as its annotation is one of: ``np.ndarray`` (a dataset; dtype kept, read
 back C-contiguous), ``float``, ``int``, ``bool``, ``str`` (JSON scalars,
 restored to the annotated type), ``dict`` or ``list`` (JSON), or
 :class:`~netfrac.protocol.EndRecord` (``[status, reason]``), each optionally
-``| None``.  Any other annotation fails loudly at the first write.  A
-checkpoint whose set of state fields differs from this netfrac's
-ProtocolState, or of another schema version (version 1 is the unversioned
-layout of earlier netfrac), is refused with a :class:`RunFileError`.
+``| None``.  Any other annotation fails loudly at the first write, before any
+file is touched.  A checkpoint whose set of state fields differs from this
+netfrac's ProtocolState, or of another schema version (version 1 is the
+unversioned layout of earlier netfrac, version 2 the one that carried the
+network in every checkpoint), is refused with a :class:`RunFileError`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import types
 import typing
@@ -43,19 +66,56 @@ from .._files import atomic_path
 from ..errors import RunFileError
 from ..network import Network
 from ..protocol import EndRecord, ProtocolState
-from .runfile import read_network_group, read_records, write_network_group, write_records
+from .runfile import read_network_group, write_network_group
 
 FORMAT = "netfrac-checkpoint"
+NETWORK_FORMAT = "netfrac-checkpoint-network"
 #: layout of the file (see the module docstring); 1: the unversioned layout
-#: before it, with the state's fields copied by hand
-SCHEMA_VERSION = 2
+#: before it, with the state's fields copied by hand; 2: the network in every
+#: checkpoint, no checksums
+SCHEMA_VERSION = 3
 
 _SCALARS = {float: "float", int: "int", bool: "bool", str: "str"}
 
 
 def checkpoint_path(run_path) -> Path:
+    """The checkpoint of the run whose run file is ``run_path``: ``RUN.h5.ckpt``."""
     run_path = Path(run_path)
     return run_path.with_name(run_path.name + ".ckpt")
+
+
+def network_path(checkpoint_file) -> Path:
+    """The network sidecar of a checkpoint: ``RUN.h5.ckpt`` -> ``RUN.h5.net``
+    (a checkpoint name without the ``.ckpt`` suffix gets ``.net`` appended)."""
+    p = Path(checkpoint_file)
+    stem = p.name[: -len(".ckpt")] if p.name.endswith(".ckpt") and len(p.name) > len(".ckpt") else p.name
+    return p.with_name(stem + ".net")
+
+
+def checkpoint_files(run_path) -> list[Path]:
+    """Every file the checkpoints of the run ``run_path`` may leave, whether
+    or not it exists now: the checkpoint and its network sidecar.  Delete them
+    all (``unlink(missing_ok=True)``) once the run file is written."""
+    ckpt = checkpoint_path(run_path)
+    return [ckpt, network_path(ckpt)]
+
+
+def network_digest(network: Network) -> str:
+    """SHA-256 (hex) of a network's content: every field that network
+    equality compares (arrays by name, dtype, shape and bytes; the other
+    fields as JSON), in field order.  Equal networks have equal digests."""
+    h = hashlib.sha256()
+    for f in dataclasses.fields(network):
+        if not f.compare:
+            continue
+        value = getattr(network, f.name)
+        if isinstance(value, np.ndarray):
+            a = np.ascontiguousarray(value)
+            h.update(json.dumps([f.name, a.dtype.str, list(a.shape)]).encode())
+            h.update(memoryview(a).cast("B"))
+        else:
+            h.update(json.dumps([f.name, value]).encode())
+    return h.hexdigest()
 
 
 # -- the state's fields, by annotation ---------------------------------------
@@ -126,10 +186,13 @@ def _decode(name: str, kind: str, optional: bool, value):
     return value
 
 
-def _write_state(g, state) -> None:
+def _encode_state(state) -> tuple[dict, dict, dict]:
+    """(datasets, arrays, values): the state's array data by field name, the
+    ``arrays`` and ``values`` attributes; no I/O, so that a field the
+    checkpoint cannot encode fails before any file is touched."""
     if not isinstance(state, ProtocolState):
         raise TypeError(f"not a ProtocolState: {type(state).__name__}")
-    arrays, values = {}, {}
+    datasets, arrays, values = {}, {}, {}
     for f, kind, optional in _state_fields(ProtocolState):
         value = getattr(state, f.name)
         if kind != "array":
@@ -137,12 +200,18 @@ def _write_state(g, state) -> None:
         elif value is None and optional:
             arrays[f.name] = None
         elif isinstance(value, np.ndarray):
-            g.create_dataset(f.name, data=value)
+            datasets[f.name] = value
             arrays[f.name] = value.dtype.str
         else:
             raise TypeError(f"ProtocolState.{f.name}: cannot checkpoint {type(value).__name__} as an array")
-    g.attrs["arrays"] = json.dumps(arrays)
-    g.attrs["values"] = json.dumps(values)
+    return datasets, arrays, values
+
+
+def _dataset(g, name, data) -> None:
+    """A dataset with the Fletcher-32 checksum filter (chunked; a 0-d array,
+    which HDF5 cannot chunk, is written plain)."""
+    data = np.asarray(data)
+    g.create_dataset(name, data=data, fletcher32=data.ndim > 0)
 
 
 def _read_state(g, path: Path):
@@ -181,21 +250,93 @@ def _read_state(g, path: Path):
     return state
 
 
-# -- the file -----------------------------------------------------------------
+# -- the files -----------------------------------------------------------------
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, bytes):
+        return value.decode()
+    return value
+
+
+def _attrs_digest(f) -> str:
+    """SHA-256 over the checkpoint's attributes (all but ``attrs_sha256`` and
+    ``complete``, root and ``/state``) and the path, dtype and shape of every
+    dataset, as canonical JSON."""
+    content = {"/": {k: _plain(v) for k, v in f.attrs.items() if k not in ("attrs_sha256", "complete")}}
+    datasets = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            datasets[name] = [obj.dtype.str, list(obj.shape)]
+        elif obj.attrs:
+            content[name] = {k: _plain(v) for k, v in obj.attrs.items()}
+
+    f.visititems(visit)
+    content["datasets"] = datasets
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
+def _stored_network_digest(path: Path) -> str | None:
+    """The digest a complete sidecar at ``path`` records, or None."""
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != NETWORK_FORMAT or not bool(f.attrs.get("complete", False)):
+                return None
+            return str(_plain(f.attrs["network_sha256"]))
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def write_network_file(path, network: Network, digest: str | None = None) -> str:
+    """Write the network sidecar ``path`` atomically, unless a complete one
+    recording the same network digest is there already (a run's later
+    checkpoints leave it untouched); returns the digest."""
+    path = Path(path)
+    digest = network_digest(network) if digest is None else digest
+    if path.is_file() and _stored_network_digest(path) == digest:
+        return digest
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = NETWORK_FORMAT
+            f.attrs["netfrac_version"] = __version__
+            f.attrs["network_sha256"] = digest
+            write_network_group(f.create_group("network"), network)
+            f.attrs["complete"] = True
+    return digest
+
 
 def write_checkpoint(path, *, parameters: dict, network: Network, steps: dict, breaks: dict,
-                     state: ProtocolState, elapsed: float) -> Path:
+                     state: ProtocolState, elapsed: float, network_sha256: str | None = None) -> Path:
+    """Write the checkpoint ``path`` atomically, and its network sidecar
+    (:func:`network_path`) once.  ``network_sha256`` is
+    :func:`network_digest` of ``network``, when the caller has it (a run
+    checkpointing many times computes it once)."""
     path = Path(path)
+    datasets, arrays, values = _encode_state(state)
+    parameters_json = json.dumps(parameters, sort_keys=True)
+    net_path = network_path(path)
+    digest = write_network_file(net_path, network, network_sha256)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["netfrac_version"] = __version__
-            f.attrs["parameters"] = json.dumps(parameters, sort_keys=True)
+            f.attrs["parameters"] = parameters_json
             f.attrs["elapsed"] = float(elapsed)
-            write_network_group(f.create_group("network"), network)
-            write_records(f, steps, breaks)
-            _write_state(f.create_group("state"), state)
+            f.attrs["network_file"] = net_path.name
+            f.attrs["network_sha256"] = digest
+            for kind, cols in (("steps", steps), ("breaks", breaks)):
+                g = f.create_group(f"records/{kind}")
+                for name, col in cols.items():
+                    _dataset(g, name, col)
+            g = f.create_group("state")
+            for name, value in datasets.items():
+                _dataset(g, name, value)
+            g.attrs["arrays"] = json.dumps(arrays)
+            g.attrs["values"] = json.dumps(values)
+            f.attrs["attrs_sha256"] = _attrs_digest(f)
             f.attrs["complete"] = True
     return path
 
@@ -205,8 +346,37 @@ def _attr(f, name):
     return v.item() if isinstance(v, np.generic) else v
 
 
+def _read_network_file(path: Path, ckpt: Path, digest: str) -> Network:
+    if not path.is_file():
+        raise RunFileError(f"{ckpt}: its network file {path} is missing")
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        raise RunFileError(f"{ckpt}: its network file {path} is not readable") from None
+    try:
+        with f:
+            if f.attrs.get("format") != NETWORK_FORMAT or not bool(f.attrs.get("complete", False)):
+                raise RunFileError(f"{ckpt}: {path} is not a complete netfrac network file")
+            stored = str(_plain(f.attrs["network_sha256"]))
+            if stored != digest:
+                raise RunFileError(
+                    f"{ckpt}: its network file {path} belongs to another run "
+                    f"(network sha256 {stored[:12]}..., the checkpoint's is {digest[:12]}...)"
+                )
+            network = read_network_group(f["network"])
+    except RunFileError:
+        raise
+    except (KeyError, ValueError, OSError, TypeError, RuntimeError) as exc:
+        raise RunFileError(f"{ckpt}: corrupt network file {path} ({exc})") from None
+    if network_digest(network) != digest:
+        raise RunFileError(f"{ckpt}: corrupt network file {path} (its content does not match its sha256)")
+    return network
+
+
 def read_checkpoint(path):
-    """Returns (parameters, network, steps, breaks, state, elapsed)."""
+    """Returns (parameters, network, steps, breaks, state, elapsed); the
+    network is read from the sidecar (:func:`network_path`).  Every checksum
+    is verified: RunFileError on any mismatch."""
     path = Path(path)
     try:
         f = h5py.File(path, "r")
@@ -227,11 +397,17 @@ def read_checkpoint(path):
                 )
             if not bool(f.attrs.get("complete", False)):
                 raise RunFileError(f"{path}: not a complete netfrac checkpoint")
-            network = read_network_group(f["network"])
-            steps, breaks = read_records(f)
+            if _plain(f.attrs.get("attrs_sha256")) != _attrs_digest(f):
+                raise RunFileError(f"{path}: corrupt checkpoint (its attributes do not match their sha256)")
+            steps = {k: v[()] for k, v in f["records/steps"].items()}
+            breaks = {k: v[()] for k, v in f["records/breaks"].items()}
             state = _read_state(f["state"], path)
-            return json.loads(f.attrs["parameters"]), network, steps, breaks, state, float(f.attrs["elapsed"])
+            parameters = json.loads(f.attrs["parameters"])
+            elapsed = float(f.attrs["elapsed"])
+            digest = str(_plain(f.attrs["network_sha256"]))
     except RunFileError:
         raise
-    except (KeyError, ValueError, OSError, TypeError) as exc:
+    except (KeyError, ValueError, OSError, TypeError, RuntimeError) as exc:
         raise RunFileError(f"{path}: corrupt checkpoint ({exc})") from None
+    network = _read_network_file(network_path(path), path, digest)
+    return parameters, network, steps, breaks, state, elapsed

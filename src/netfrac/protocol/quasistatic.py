@@ -5,7 +5,9 @@
 
 The generator does no I/O; writers, progress bars and tests observe the
 records.  Its mutable state (:class:`ProtocolState`) is exposed so that the
-caller can read the current configuration (and, later, checkpoint it).
+caller can read the current configuration and checkpoint it at any record:
+``quasistatic(network, options, state)`` with a state saved at a step or a
+break record continues the run bit for bit.
 """
 
 from __future__ import annotations
@@ -139,15 +141,22 @@ class ProtocolOptions:
 
 @dataclass
 class ProtocolState:
-    """Everything the protocol carries from one strain step to the next.
+    """Everything the protocol carries from one record to the next.
 
     The configuration (node positions, box, intact bonds, strain), the
     counters, and the protocol's memory: the onset locator's bracket or
-    refined step (``onset``, a plain dict) and the predictor's last
-    non-affine displacement (``secant``, ``secant_step``).  Between two step
-    records this is the whole state of a run: saving it (and the records so
-    far) and passing it back to :func:`quasistatic` continues the run
-    exactly, bit for bit.
+    refined step (``onset``, a plain dict), the predictor's last non-affine
+    displacement (``secant``, ``secant_step``), the refinement tries rejected
+    since the last step record (``n_rejected``, ``rejected_iterations``) and,
+    inside an avalanche, the avalanche's own bookkeeping (``in_avalanche``,
+    ``stress_pre``, ``stress_now``, ``energy_now``, ``step_iterations``,
+    ``pending_end``).  At every record the protocol yields (step or break)
+    this is the whole state of a run: saving it (and the records so far) and
+    passing it back to :func:`quasistatic` continues the run exactly, bit for
+    bit.  What :func:`quasistatic` keeps outside it is either scratch or a
+    pure function of it (the top bond of an avalanche is re-derived by
+    ``max_ratio`` on resume; the active region's statistics are diagnostics
+    that no record or result reads).
     """
 
     positions: np.ndarray
@@ -172,6 +181,22 @@ class ProtocolState:
     peak_positions: np.ndarray | None = None
     peak_box: np.ndarray | None = None
     peak_intact: np.ndarray | None = None
+    #: refinement tries rejected since the last step record, and their
+    #: minimizer iterations (the next StepRecord's n_rejected, rejected_iterations)
+    n_rejected: int = 0
+    rejected_iterations: int = 0
+    #: True between the first BreakRecord of an avalanche and the StepRecord
+    #: that closes it; the fields below describe the avalanche under way
+    in_avalanche: bool = False
+    #: sigma right after the strain increment, before the first break
+    stress_pre: float = 0.0
+    #: sigma and energy of the current relaxed state (after the last break)
+    stress_now: float = 0.0
+    energy_now: float = 0.0
+    #: minimizer iterations of the accepted strain relaxation
+    step_iterations: int = 0
+    #: how the run ends once the avalanche closes (set at the break that ends it)
+    pending_end: EndRecord | None = None
 
     def note_relaxed(self, stress: float) -> None:
         """Offer the current relaxed state as the peak: kept when its stress
@@ -222,7 +247,11 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     relaxation so the final state and stress are relaxed too.
 
     Yields a StepRecord at eps = 0 first, then StepRecords and BreakRecords,
-    and finally one EndRecord.
+    and finally one EndRecord.  ``state`` (default: the network at rest) is
+    updated in place and is complete whenever a record goes out, so a state
+    saved at any step or break record (a copy of every field) resumes the run
+    where it was, inside an avalanche too, with the records an uninterrupted
+    run would yield next.
     """
     opts = options
     fire = opts.fire
@@ -268,56 +297,65 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     if st.onset is None:
         st.onset = onset.state
     onset.state = st.onset  # the locator's memory lives in the state
-    n_rejected = 0
-    rejected_iterations = 0
     use_secant = opts.predictor == "secant"
     while True:
-        if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
-            yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
-            return
-        d_eps = onset.next_step(st.strain, lambda bond: bond_ratio(st.positions, st.box, network, bond))
-        # the last step ends exactly at max_strain, never past it
-        d_eps = min(d_eps, opts.max_strain - st.strain)
-        saved_positions = st.positions.copy()
-        saved_box = st.box.copy()
-        new_strain = st.strain + d_eps
-        loading.apply(st.positions, st.box, new_strain)
-        if use_secant:
-            affine_start = st.positions.copy()
-            if st.secant is not None:
-                st.positions += (d_eps / st.secant_step) * st.secant
-        res = do_relax()
-        if not res.converged:
-            yield _not_converged(res, f"at strain {new_strain:.6g}")
-            return
-        if use_secant:
-            # the non-affine displacement of this step, for the next one
-            st.secant = st.positions - affine_start
-            st.secant_step = d_eps
-        best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
-        if n_over == 0:
-            st.strain = new_strain
-            s = sigma()
-            st.note_relaxed(s)
-            yield StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations, n_rejected, rejected_iterations)
-            n_rejected = rejected_iterations = 0
-            continue
-        if opts.refine and onset.may_refine(d_eps) and (n_over > 1 or r_max > 1.0 + opts.max_overshoot):
-            st.positions[...] = saved_positions
-            st.box[...] = saved_box
-            onset.rejected(st.strain, new_strain, best, r_max)
-            n_rejected += 1
-            rejected_iterations += res.iterations
-            continue
+        if st.in_avalanche:
+            # resumed from a break record: the avalanche's bookkeeping is in
+            # the state, and its next bond a pure function of the configuration
+            if st.pending_end is None:
+                best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+            else:
+                n_over = 0
+        else:
+            if st.strain >= opts.max_strain * (1.0 - _STEP_SLACK):
+                yield EndRecord("stopped", f"maximum strain {opts.max_strain} reached")
+                return
+            d_eps = onset.next_step(st.strain, lambda bond: bond_ratio(st.positions, st.box, network, bond))
+            # the last step ends exactly at max_strain, never past it
+            d_eps = min(d_eps, opts.max_strain - st.strain)
+            saved_positions = st.positions.copy()
+            saved_box = st.box.copy()
+            new_strain = st.strain + d_eps
+            loading.apply(st.positions, st.box, new_strain)
+            if use_secant:
+                affine_start = st.positions.copy()
+                if st.secant is not None:
+                    st.positions += (d_eps / st.secant_step) * st.secant
+            res = do_relax()
+            if not res.converged:
+                yield _not_converged(res, f"at strain {new_strain:.6g}")
+                return
+            if use_secant:
+                # the non-affine displacement of this step, for the next one
+                st.secant = st.positions - affine_start
+                st.secant_step = d_eps
+            best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+            if n_over == 0:
+                st.strain = new_strain
+                s = sigma()
+                st.note_relaxed(s)
+                record = StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations,
+                                    st.n_rejected, st.rejected_iterations)
+                st.n_rejected = st.rejected_iterations = 0
+                yield record
+                continue
+            if opts.refine and onset.may_refine(d_eps) and (n_over > 1 or r_max > 1.0 + opts.max_overshoot):
+                st.positions[...] = saved_positions
+                st.box[...] = saved_box
+                onset.rejected(st.strain, new_strain, best, r_max)
+                st.n_rejected += 1
+                st.rejected_iterations += res.iterations
+                continue
 
-        # accept the strain; avalanche at fixed strain, one bond at a time
-        st.strain = new_strain
-        step_iterations = res.iterations
-        stress_pre = sigma()
-        st.note_relaxed(stress_pre)
-        stress_now = stress_pre
-        energy_now = res.energy
-        end = None
+            # accept the strain; avalanche at fixed strain, one bond at a time
+            st.strain = new_strain
+            st.step_iterations = res.iterations
+            st.stress_pre = sigma()
+            st.note_relaxed(st.stress_pre)
+            st.stress_now = st.stress_pre
+            st.energy_now = res.energy
+            st.pending_end = None
+            st.in_avalanche = True
         while n_over > 0:
             st.intact[best] = False
             st.n_broken += 1
@@ -334,28 +372,31 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             stress_after = sigma()
             if res.converged:
                 st.note_relaxed(stress_after)
-            yield BreakRecord(st.strain, best, r_max, stress_now, stress_after, res.iterations, st.n_broken)
-            stress_now = stress_after
-            energy_now = res.energy
+            record = BreakRecord(st.strain, best, r_max, st.stress_now, stress_after, res.iterations, st.n_broken)
+            # the state is made complete before the record goes out, so that
+            # an observer may checkpoint it at any break record
+            st.stress_now = stress_after
+            st.energy_now = res.energy
             if not res.converged:
-                end = _not_converged(res, f"after breaking bond {best} at strain {st.strain:.6g}")
-                break
-            if failed:
-                end = EndRecord("completed", "the network broke in two: no cluster spans the loading direction")
-                break
-            if opts.max_breaks is not None and st.n_broken >= opts.max_breaks:
-                end = EndRecord("stopped", f"maximum number of breaks {opts.max_breaks} reached")
+                st.pending_end = _not_converged(res, f"after breaking bond {best} at strain {st.strain:.6g}")
+            elif failed:
+                st.pending_end = EndRecord("completed", "the network broke in two: no cluster spans the loading direction")
+            elif opts.max_breaks is not None and st.n_broken >= opts.max_breaks:
+                st.pending_end = EndRecord("stopped", f"maximum number of breaks {opts.max_breaks} reached")
+            yield record
+            if st.pending_end is not None:
                 break
             best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
-        # the state is made consistent before the record goes out, so that
-        # an observer may checkpoint it at any step record
+        # likewise at the step record that closes the avalanche
         onset.avalanche()
         st.secant = None
-        st.end = end
-        yield StepRecord(
-            st.strain, stress_pre, stress_now, energy_now, st.n_broken, step_iterations, n_rejected, rejected_iterations
-        )
-        n_rejected = rejected_iterations = 0
+        st.end = end = st.pending_end
+        record = StepRecord(st.strain, st.stress_pre, st.stress_now, st.energy_now, st.n_broken,
+                            st.step_iterations, st.n_rejected, st.rejected_iterations)
+        st.n_rejected = st.rejected_iterations = 0
+        st.in_avalanche = False
+        st.pending_end = None
+        yield record
         if end is not None:
             yield end
             return
