@@ -20,7 +20,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Callable, Iterable
 
-from . import __version__
+from ._version import __version__
 from .errors import RunInterrupted
 from .network import Network, NetworkSpec, build_network
 from .observables import RunRecords, compute_observables, undefined_observables

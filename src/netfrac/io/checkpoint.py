@@ -61,7 +61,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .._files import atomic_path
 from ..errors import RunFileError
 from ..network import Network

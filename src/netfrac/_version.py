@@ -1,0 +1,4 @@
+"""The package version, in a module of its own so that any layer may read it
+without importing the package root (and through it every layer)."""
+
+__version__ = "0.1.0"
