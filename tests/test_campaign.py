@@ -33,6 +33,11 @@ def spec_in(tmp_path, text=SPEC):
     return replace(parse_spec(text, base=tmp_path), source_text=text)
 
 
+def counts(status):
+    """The run counts of a campaign_status (it also lists files that need a look)."""
+    return {k: status[k] for k in ("total", "done", "failed", "remaining", "checkpointed")}
+
+
 def table(directory):
     t = pq.read_table(collect(directory)).to_pylist()
     return sorted(t, key=lambda r: r["id"])
@@ -146,7 +151,8 @@ def test_failed_run_is_recorded_the_rest_completes_and_retry_reruns_it(tmp_path,
 
     monkeypatch.setattr(netfrac.simulation, "simulate", flaky)
     st = run_campaign(spec, workers=0, progress=False)
-    assert st == {"total": 8, "done": 7, "failed": 1, "remaining": 0, "checkpointed": 0}
+    assert counts(st) == {"total": 8, "done": 7, "failed": 1, "remaining": 0, "checkpointed": 0}
+    assert not st["corrupt"] and not st["orphaned"] and not st["stray_temporaries"]
     rec = json.loads((spec.output / "failures" / f"{victim}.json").read_text())
     assert "injected non-convergence" in rec["message"] and "Traceback" in rec["traceback"]
     assert rec["attempts"] == 1
@@ -184,7 +190,10 @@ def test_sigkill_in_the_middle_of_a_campaign_then_restart(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     spec = parse_spec(text, base=tmp_path)
-    assert campaign_status(spec) == {"total": 12, "done": 12, "failed": 0, "remaining": 0, "checkpointed": 0}
+    st = campaign_status(spec, verify="data")
+    assert counts(st) == {"total": 12, "done": 12, "failed": 0, "remaining": 0, "checkpointed": 0}
+    # the killed writers' temporaries were cleaned at the restart; no file is damaged
+    assert not st["corrupt"] and not st["stray_temporaries"] and not st["orphaned"]
     rows = table(spec.output)
     assert sorted(r["id"] for r in rows) == sorted(t.id for t in plan(spec))
     assert all(r["status"] == "completed" for r in rows)

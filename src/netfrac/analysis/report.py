@@ -236,6 +236,17 @@ def _run_path(directory: Path, run_id: str) -> Path:
     return directory / "runs" / f"{run_id}.h5"
 
 
+def _file_title(directory: Path, path: Path) -> str:
+    """The "not drawn" entry of a file that did not read."""
+    try:
+        name = Path(path).relative_to(directory)
+    except ValueError:
+        name = Path(path)
+    return f"file {name}"
+
+
+
+
 def _fmt(v, err=None, digits: int = 4) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
@@ -281,17 +292,21 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from ..campaign import collect
+    from ..campaign.table import collect_table
     from . import figures as fg
     from .plots import plot_network, plot_postmortem, plot_stress_strain_runs
 
     directory = Path(campaign_dir)
     if not (directory / "runs").is_dir() and not (directory / "runs.parquet").is_file():
         raise FileNotFoundError(f"{directory}: not a campaign folder (no runs/ and no runs.parquet)")
-    table_path = collect(directory) if _needs_collect(directory) else directory / "runs.parquet"
+    collected = collect_table(directory) if _needs_collect(directory) else None
+    table_path = collected.path if collected is not None else directory / "runs.parquet"
     out = Path(output) if output is not None else directory / "report"
     out.mkdir(parents=True, exist_ok=True)
     report = Report(directory=out)
+    for path, why in (collected.skipped.items() if collected is not None else ()):
+        # a file that does not read is left out of the table, never the end of the report
+        report.skipped[_file_title(directory, path)] = f"left out of the table: {why}"
     table = read_table(table_path)
     n_total = len(table.get("id", []))
     statuses = {}
@@ -412,18 +427,33 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
 
     # pictures of single runs and avalanche statistics
     if run_pictures and "id" in table:
+        from ..errors import RunFileError
         from ..io import read_run
         from .avalanches import run_avalanches, size_distribution
+
+        unreadable = {}  # run file -> why: each read once, listed once
+
+        def load(rid):
+            """The run file of ``rid``, or None (absent, or listed as not read)."""
+            path = _run_path(directory, rid)
+            if path in unreadable or not path.is_file():
+                return None
+            try:
+                return read_run(path)
+            except RunFileError as exc:
+                unreadable[path] = str(exc)
+                report.skipped[_file_title(directory, path)] = f"not drawn from: {exc}"
+                return None
+
 
         for a in analysis.sets:
             rows = {float(stats.keys["L"][g]): stats.rows[g] for g in _groups_of(stats, a.params)}
             if not rows:
                 continue
             first = {L: table["id"][r[np.argmin(table["configuration"][r])]] for L, r in rows.items() if r.size}
-            results = {L: read_run(_run_path(directory, rid)) for L, rid in sorted(first.items())
-                       if _run_path(directory, rid).is_file()}
+            results = {L: r for L, r in ((L, load(rid)) for L, rid in sorted(first.items())) if r is not None}
             if not results:
-                report.skipped[f"single runs: {a.label}"] = "no run file"
+                report.skipped[f"single runs: {a.label}"] = "no run file (or none that reads)"
                 continue
             runs = [results[L] for L in sorted(results)]
             if len(runs) >= 2:
@@ -440,9 +470,9 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
             for L, r in sorted(rows.items()):
                 sizes = []
                 for rid in table["id"][r]:
-                    path = _run_path(directory, rid)
-                    if path.is_file():
-                        sizes.append(run_avalanches(read_run(path), include_failure=False))
+                    run = load(rid)
+                    if run is not None:
+                        sizes.append(run_avalanches(run, include_failure=False))
                 sizes = np.concatenate(sizes) if sizes else np.zeros(0, np.int64)
                 if sizes.size:
                     dists[f"L = {L:g}"] = size_distribution(sizes)

@@ -36,6 +36,8 @@ def migrate(spec: CampaignSpec, *, dry_run: bool = False) -> dict:
     (renamed, current, unknown, table_rows)."""
     import h5py
 
+    from ..io.runfile import set_parameters
+
     d = Path(spec.output)
     old_to_task = _id_map(spec)
     current = {t.id for t in old_to_task.values()}
@@ -62,10 +64,10 @@ def migrate(spec: CampaignSpec, *, dry_run: bool = False) -> dict:
             if dry_run:
                 continue
             if suffix == ".h5":
-                with h5py.File(path, "r+") as f:
+                with h5py.File(path, "r") as f:
                     params = json.loads(f.attrs["parameters"])
-                    params.setdefault("campaign", {})["id"] = task.id
-                    f.attrs["parameters"] = json.dumps(params, sort_keys=True)
+                params.setdefault("campaign", {})["id"] = task.id
+                set_parameters(path, params)  # re-seals the file's checksum
             elif suffix == ".json":
                 rec = json.loads(path.read_text())
                 rec["id"] = task.id

@@ -1,8 +1,14 @@
-"""The campaign table: one Parquet row per run file (and per failure record)."""
+"""The campaign table: one Parquet row per run file (and per failure record).
+
+A run file or failure record that does not read (corrupt, truncated,
+unreadable) never stops :func:`collect`: it is left out of the table and
+listed in :attr:`Collected.skipped`, and the run's failure record, if it has
+a good one, gives its row instead.
+"""
 
 from __future__ import annotations
 
-import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._files import atomic_path
@@ -73,34 +79,78 @@ def _dim(net: dict) -> int:
     return int(get_unit_cell(net["lattice"]).dim)
 
 
-def collect(directory, output=None) -> Path:
+@dataclass
+class Collected:
+    """What :func:`collect_table` did: the table's ``path``, its number of
+    ``rows``, the files it ``skipped`` (path -> why, one line each) and the
+    stray temporaries it ``removed``."""
+
+    path: Path
+    rows: int = 0
+    skipped: dict = field(default_factory=dict)
+    removed: list = field(default_factory=list)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+def collect_table(directory, output=None, *, verify_data: bool = True) -> Collected:
     """Write one Parquet table of the campaign in ``directory``: one row per
     run file (parameters, seed, status, observables, wall time), plus one row
-    per failure without a run file (status "error").  Returns its path."""
+    per failure record without a good run file (status "error").  A file that
+    does not read is skipped and listed; stray temporaries of dead writers are
+    deleted first.  ``verify_data``: read every array of each run file too
+    (fletcher32, sha256), so that a damaged array is caught (slower on big
+    campaigns; without it a run file's attributes and layout are still
+    checked, which is all the table is made of)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from ..errors import RunFileError
     from ..io.runfile import read_run_summary
+    from .workspace import clean_campaign_temporaries, read_failure
 
     d = Path(directory)
+    result = Collected(path=Path(output) if output else d / "runs.parquet")
+    result.removed = clean_campaign_temporaries(d)
     rows = []
     seen = set()
     for path in sorted((d / "runs").glob("*.h5")):
         if path.name.startswith("."):  # a temporary file of a run being written (or killed)
             continue
-        row = _flat_row(read_run_summary(path))
+        try:
+            row = _flat_row(read_run_summary(path, verify_data=verify_data))
+        except RunFileError as exc:
+            result.skipped[path] = str(exc)
+            continue
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:  # parameters of an unknown shape
+            result.skipped[path] = f"{path}: unreadable parameters ({_one_line(exc)})"
+            continue
         row["id"] = path.stem
         seen.add(path.stem)
         rows.append(row)
     for path in sorted((d / "failures").glob("*.json")):
-        rec = json.loads(path.read_text())
-        if rec["id"] in seen:
+        if path.name.startswith("."):
             continue
-        rows.append(_flat_row({"parameters": {"network": rec["network"], "protocol": rec["protocol"],
-                                              "campaign": {"id": rec["id"], "configuration": rec["configuration"]}},
-                               "status": "error", "reason": rec["message"], "observables": {}, "timing": {}}))
-    out = Path(output) if output else d / "runs.parquet"
+        try:
+            rec = read_failure(path)
+            if rec["id"] in seen:
+                continue
+            rows.append(_flat_row({"parameters": {"network": rec["network"], "protocol": rec["protocol"],
+                                                  "campaign": {"id": rec["id"], "configuration": rec["configuration"]}},
+                                   "status": "error", "reason": rec["message"], "observables": {}, "timing": {}}))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            result.skipped[path] = str(exc) if str(exc).startswith(str(path)) else \
+                f"{path}: corrupt failure record ({_one_line(exc)})"
     table = pa.Table.from_pylist(rows) if rows else pa.table({"id": pa.array([], pa.string())})
-    with atomic_path(out) as tmp:
+    with atomic_path(result.path) as tmp:
         pq.write_table(table, tmp)
-    return out
+    result.rows = len(rows)
+    return result
+
+
+def collect(directory, output=None, *, verify_data: bool = True) -> Path:
+    """:func:`collect_table`, returning the table's path (the files it skipped
+    are in ``collect_table(...).skipped``)."""
+    return collect_table(directory, output, verify_data=verify_data).path

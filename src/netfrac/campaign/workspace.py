@@ -4,15 +4,46 @@ Layout (``spec.output``)::
 
     campaign.toml         the spec as last run
     runs/<id>.h5          one run file per finished run (written atomically)
-    runs/<id>.h5.ckpt     checkpoint of a run in progress
+    runs/<id>.h5.ckpt     checkpoint of a run in progress (its network: <id>.h5.net)
     failures/<id>.json    a run that raised or did not converge: message, traceback
+    claims/<id>.lock      the process working on a run now (netfrac.campaign.claims)
+
+Besides these a folder can hold files that need a look (:func:`campaign_status`
+lists them): corrupt run files, checkpoints and failure records; stale claims
+(their holder is dead, or its heartbeat is old); orphaned files (of a run the
+current plan does not have, e.g. after the spec changed); checkpoints the
+runner set aside as unusable (``NAME.corrupt-TIME``); checkpoints of runs
+that have their run file already (superseded); and stray temporaries
+(hidden ``.NAME.tmp-PID-...`` files of writers that died,
+:func:`netfrac._files.clean_stray_temporaries`).
 """
 
 from __future__ import annotations
 
+import json
+import re
+import socket
+import time
 from pathlib import Path
 
+from .._files import clean_stray_temporaries, find_stray_temporaries, pid_alive
 from .spec import CampaignSpec, RunTask, plan
+
+#: seconds after which a claim's heartbeat is old (netfrac.campaign.claims.STALE_SECONDS when there)
+DEFAULT_STALE_SECONDS = 120.0
+
+#: what a failure record must hold to be read (by ``campaign status`` and ``collect``)
+FAILURE_KEYS = ("id", "message", "network", "protocol", "configuration")
+
+# the run id and kind of a file of runs/, failures/ or claims/
+_RUN_FILES = (
+    (re.compile(r"^(?P<id>[^.]+)\.h5$"), "run file"),
+    (re.compile(r"^(?P<id>[^.]+)\.h5\.ckpt$"), "checkpoint"),
+    (re.compile(r"^(?P<id>[^.]+)\.h5\.net$"), "checkpoint network"),
+    (re.compile(r"^(?P<id>[^.]+)\.h5\.(?:ckpt|net)\.corrupt-.*$"), "set aside"),
+)
+_FAILURE = re.compile(r"^(?P<id>[^.]+)\.json$")
+_LOCK = re.compile(r"^(?P<id>[^.]+)\.lock$")
 
 
 def _paths(directory: Path, run_id: str) -> tuple[Path, Path]:
@@ -33,12 +64,214 @@ def _classify(spec: CampaignSpec, tasks) -> dict[str, list[RunTask]]:
     return out
 
 
-def campaign_status(spec: CampaignSpec) -> dict:
-    """Counts of the campaign's runs: total, done, failed, remaining, in progress."""
+def _temporary_folders(d: Path) -> list[Path]:
+    """The folders of a campaign that writers put temporaries in."""
+    return [d, d / "runs", d / "failures", d / "report"]
+
+
+def clean_campaign_temporaries(directory) -> list[Path]:
+    """Delete the stray temporaries (of writers that died on this host) in the
+    campaign folder ``directory`` and its runs/, failures/ and report/;
+    returns the paths deleted."""
+    d = Path(directory)
+    return [p for folder in _temporary_folders(d) for p in clean_stray_temporaries(folder)]
+
+
+def read_failure(path) -> dict:
+    """A failure record, checked to hold :data:`FAILURE_KEYS` with an id that
+    matches its file name; raises ValueError (one line) otherwise."""
+    path = Path(path)
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, UnicodeError, ValueError) as exc:
+        raise ValueError(f"{path}: corrupt failure record ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+    if not isinstance(rec, dict):
+        raise ValueError(f"{path}: corrupt failure record (not a JSON object)")
+    missing = [k for k in FAILURE_KEYS if k not in rec]
+    if missing:
+        raise ValueError(f"{path}: corrupt failure record (no {', '.join(missing)})")
+    if rec["id"] != path.stem or not isinstance(rec["message"], str):
+        raise ValueError(f"{path}: corrupt failure record (id {rec['id']!r} or message does not fit)")
+    return rec
+
+
+def _verify_run_file(path: Path, verify: str) -> str | None:
+    from ..errors import RunFileError
+    from ..io.runfile import read_run_summary
+
+    try:
+        read_run_summary(path, verify_data=verify == "data")
+    except RunFileError as exc:
+        return str(exc)
+    return None
+
+
+def _verify_checkpoint(path: Path, verify: str) -> str | None:
+    """Why checkpoint ``path`` is not usable, or None.  "data": read it all
+    (every checksum, and its network file); "attributes": it opens as a
+    complete netfrac checkpoint."""
+    from ..errors import RunFileError
+
+    if verify == "data":
+        from ..io.checkpoint import read_checkpoint
+
+        try:
+            read_checkpoint(path)
+        except RunFileError as exc:
+            return str(exc)
+        except Exception as exc:  # a damaged file can raise what the reader does not expect
+            return f"{path}: corrupt checkpoint ({type(exc).__name__}: {' '.join(str(exc).split())})"
+        return None
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != "netfrac-checkpoint":
+                return f"{path}: not a netfrac checkpoint"
+            if not bool(f.attrs.get("complete", False)):
+                return f"{path}: not a complete netfrac checkpoint"
+    except Exception as exc:
+        return f"{path}: corrupt checkpoint ({type(exc).__name__}: {' '.join(str(exc).split())})"
+    return None
+
+
+def _stale_seconds() -> float:
+    try:
+        from .claims import STALE_SECONDS
+    except ImportError:
+        return DEFAULT_STALE_SECONDS
+    return float(STALE_SECONDS)
+
+
+def claim_staleness(path, *, stale_after: float | None = None, now: float | None = None) -> str | None:
+    """Why the claim ``path`` (``claims/<id>.lock``) is stale, or None if its
+    holder may still be working: stale when its heartbeat (or, without one,
+    its ``time``) is older than ``stale_after`` seconds, or its holder is this
+    host's and its process is gone.  A lock whose JSON cannot be read is
+    judged by its modification time.  Only reads the lock."""
+    path = Path(path)
+    stale_after = _stale_seconds() if stale_after is None else float(stale_after)
+    now = time.time() if now is None else now
+    try:
+        raw = path.read_bytes()
+        mtime = path.stat().st_mtime
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"unreadable lock ({type(exc).__name__})"
+    try:
+        rec = json.loads(raw.decode())
+        host, pid = rec.get("host"), rec.get("pid")
+        beat = rec.get("heartbeat", rec.get("time"))
+        beat = float(beat) if beat is not None else None
+    except (ValueError, UnicodeError, AttributeError, TypeError):
+        age = now - mtime
+        return f"unreadable lock, {age:.0f} s old" if age > stale_after else None
+    if beat is not None and now - beat > stale_after:
+        return f"heartbeat {now - beat:.0f} s old (holder {host}:{pid})"
+    if beat is None and now - mtime > stale_after:
+        return f"no heartbeat, lock {now - mtime:.0f} s old (holder {host}:{pid})"
+    try:
+        pid = int(pid)
+    except (TypeError, ValueError):
+        return None
+    if host == socket.gethostname() and not pid_alive(pid):
+        return f"holder {host}:{pid} is dead"
+    return None
+
+
+def campaign_status(spec: CampaignSpec, *, verify: str = "attributes", stale_after: float | None = None) -> dict:
+    """Counts of the campaign's runs, and the files that need a look.
+
+    Counts (as always): ``total``, ``done`` (a run file exists; a complete run
+    file wins over a failure record), ``failed`` (a failure record and no run
+    file), ``remaining`` and ``checkpointed`` (remaining runs with a
+    checkpoint).
+
+    Files (each a dict ``{Path: reason}`` or a list of Paths, sorted):
+
+    - ``corrupt``: run files, checkpoints and failure records that do not
+      read.  ``verify``: "attributes" (default: a run file's header and
+      digest, a checkpoint's header, without reading arrays), "data" (every
+      array read and checked too; a checkpoint read whole with its network
+      file), or "none" (nothing opened; ``corrupt`` is then empty).
+    - ``stale_claims``: locks whose holder is dead or whose heartbeat is
+      older than ``stale_after`` seconds (default: the claims module's
+      timeout) -- only reported; the runner takes them over.
+    - ``orphaned``: run files, checkpoints, failure records and locks whose
+      id is not in the current plan.
+    - ``set_aside``: checkpoints the runner moved aside as unusable.
+    - ``superseded``: checkpoint files (and their network files) of runs
+      that have a run file (left by a writer killed between the two; safe
+      to delete).
+    - ``stray_temporaries``: temporaries of writers that died on this host
+      (:func:`netfrac._files.find_stray_temporaries`; not deleted here).
+    - ``unknown``: other files in runs/ and failures/ (not hidden ones).
+    """
+    if verify not in ("none", "attributes", "data"):
+        raise ValueError(f"verify: one of none, attributes, data (got {verify!r})")
+    d = Path(spec.output)
     tasks = plan(spec)
+    ids = {t.id for t in tasks}
     groups = _classify(spec, tasks)
-    in_progress = sum(1 for t in groups["todo"] if (Path(spec.output) / "runs" / f"{t.id}.h5.ckpt").exists())
+    in_progress = sum(1 for t in groups["todo"] if (d / "runs" / f"{t.id}.h5.ckpt").exists())
+    corrupt, stale, orphaned, set_aside, superseded, unknown = {}, {}, [], [], [], []
+
+    def files(sub):
+        folder = d / sub
+        return sorted(p for p in folder.iterdir() if p.is_file()) if folder.is_dir() else []
+
+    for p in files("runs"):
+        if p.name.startswith("."):
+            continue
+        for pattern, kind in _RUN_FILES:
+            m = pattern.match(p.name)
+            if m:
+                break
+        else:
+            unknown.append(p)
+            continue
+        if kind == "set aside":
+            set_aside.append(p)
+            continue
+        if m["id"] not in ids:
+            orphaned.append(p)
+        elif kind != "run file" and (d / "runs" / f"{m['id']}.h5").exists():
+            superseded.append(p)
+        if verify == "none":
+            continue
+        why = None
+        if kind == "run file":
+            why = _verify_run_file(p, verify)
+        elif kind == "checkpoint":
+            why = _verify_checkpoint(p, verify)
+        if why is not None:
+            corrupt[p] = why
+    for p in files("failures"):
+        if p.name.startswith("."):
+            continue
+        m = _FAILURE.match(p.name)
+        if m is None:
+            unknown.append(p)
+            continue
+        if m["id"] not in ids:
+            orphaned.append(p)
+        if verify != "none":
+            try:
+                read_failure(p)
+            except ValueError as exc:
+                corrupt[p] = str(exc)
+    for p in files("claims"):
+        m = _LOCK.match(p.name)
+        if m is None:
+            continue  # the claims module's own files (events.log, stop files, its temporaries)
+        if m["id"] not in ids:
+            orphaned.append(p)
+        why = claim_staleness(p, stale_after=stale_after)
+        if why is not None:
+            stale[p] = why
+    strays = [p for folder in _temporary_folders(d) for p in find_stray_temporaries(folder)]
     return {"total": len(tasks), "done": len(groups["done"]), "failed": len(groups["failed"]),
-            "remaining": len(groups["todo"]), "checkpointed": in_progress}
-
-
+            "remaining": len(groups["todo"]), "checkpointed": in_progress,
+            "corrupt": corrupt, "stale_claims": stale, "orphaned": sorted(orphaned), "set_aside": sorted(set_aside),
+            "superseded": sorted(superseded), "stray_temporaries": sorted(strays), "unknown": sorted(unknown)}

@@ -431,20 +431,51 @@ def campaign_run(spec_file, workers, scheduler, retry_failed, quiet):
 
 @campaign.command("status")
 @click.argument("directory", type=click.Path(file_okay=False))
-def campaign_status_cmd(directory):
-    """Summarize a campaign folder: runs done, failed, remaining."""
-    import json as _json
-
+@click.option("--quick", is_flag=True, help="Check run files' attributes and layout only, not their arrays.")
+def campaign_status_cmd(directory, quick):
+    """Summarize a campaign folder: runs done, failed, remaining, and the
+    files that need a look: corrupt run files, checkpoints and failure
+    records, stale claims, orphaned files (not in the plan).  Stray
+    temporaries of dead writers are deleted."""
     from ..campaign import campaign_status
+    from ..campaign.workspace import clean_campaign_temporaries, read_failure
 
     spec = _campaign_dir_spec(directory)
-    st = campaign_status(spec)
+    st = campaign_status(spec, verify="attributes" if quick else "data")
+    d = Path(directory)
+
+    def rel(p):
+        try:
+            return str(Path(p).relative_to(d))
+        except ValueError:
+            return str(p)
+
     click.echo(f"campaign {spec.name} in {directory}")
     for k in ("total", "done", "failed", "remaining", "checkpointed"):
         click.echo(f"  {k:13s} {st[k]}")
-    for f in sorted((Path(directory) / "failures").glob("*.json")):
-        rec = _json.loads(f.read_text())
-        click.echo(f"  failed {rec['id']} (attempts {rec['attempts']}): {rec['message'].splitlines()[0][:120]}")
+    for f in sorted((d / "failures").glob("*.json")):
+        if f.name.startswith(".") or f in st["corrupt"]:
+            continue
+        try:
+            rec = read_failure(f)
+        except ValueError:
+            continue
+        first = (rec["message"].splitlines() or [""])[0][:120]
+        click.echo(f"  failed {rec['id']} (attempts {rec.get('attempts', '?')}): {first}")
+    for p, why in st["corrupt"].items():
+        click.echo(f"  corrupt       {why}")
+    for p, why in st["stale_claims"].items():
+        click.echo(f"  stale claim   {rel(p)}: {why}")
+    for p in st["orphaned"]:
+        click.echo(f"  orphaned      {rel(p)} (its id is not in the plan)")
+    for p in st["set_aside"]:
+        click.echo(f"  set aside     {rel(p)} (an unusable checkpoint the runner moved aside)")
+    for p in st["superseded"]:
+        click.echo(f"  superseded    {rel(p)} (a checkpoint of a run that has its run file)")
+    for p in st["unknown"]:
+        click.echo(f"  unknown       {rel(p)}")
+    for p in clean_campaign_temporaries(d):
+        click.echo(f"  removed       {rel(p)} (temporary of a writer that died)")
 
 
 @campaign.command("collect")
@@ -452,11 +483,16 @@ def campaign_status_cmd(directory):
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="[default: DIRECTORY/runs.parquet]")
 def campaign_collect(directory, output):
     """Write one Parquet table: one row per run (parameters, seed, status, observables, wall time)."""
-    from ..campaign import collect
+    from ..campaign.table import collect_table
 
     if not (Path(directory) / "runs").is_dir():
         raise _Exit2(f"{directory}: not a campaign folder (no runs/)")
-    click.echo(f"wrote {collect(directory, output)}")
+    got = collect_table(directory, output)
+    for p in got.removed:
+        click.echo(f"removed {p} (temporary of a writer that died)")
+    for p, why in got.skipped.items():
+        click.echo(f"skipped {why}")
+    click.echo(f"wrote {got.path} ({got.rows} rows, {len(got.skipped)} files skipped)")
 
 
 @campaign.command("migrate")
