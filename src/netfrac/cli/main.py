@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -74,31 +75,147 @@ def main():
               help="Checkpoint after this many minutes; 0: never by time.")
 @click.option("--resume", "resume_file", type=click.Path(dir_okay=False), default=None,
               help="Continue the run whose output (or .ckpt) file this is; other run options are ignored.")
+@click.option("--force", is_flag=True,
+              help="Start over even if OUTPUT has a checkpoint of an unfinished run (deletes the checkpoint).")
 @click.option("--no-plot", is_flag=True, help="Do not write the pictures.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress display.")
 def run(**kw):
-    """Run one simulation to failure and write its run file and pictures."""
+    """Run one simulation to failure and write its run file and pictures.
+
+    Ctrl-C (SIGINT) or SIGTERM stops the run at its next safe point with a
+    checkpoint, exit status 130 or 143; `netfrac run --resume OUTPUT`
+    continues it.  A second Ctrl-C aborts at once.  A size whose estimated
+    memory exceeds the machine's available memory is refused."""
     from ..errors import ParameterError, RunFileError
 
+    stop = _StopOnSignal()
     try:
-        _run(**kw)
+        with stop:
+            _run(**kw, stop=stop)
     except (ParameterError, RunFileError) as exc:
         _fail(exc)
+    except KeyboardInterrupt:  # a second signal, or one before the handlers were in place
+        raise _Stopped(_aborted_message(stop.output, stop.finished), stop.exit_code) from None
+
+
+class _Stopped(click.ClickException):
+    """A run stopped by a signal: one line on stderr, exit status 128 + signal."""
+
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+    def show(self, file=None):
+        click.echo(self.message, err=True)
+
+
+class _StopOnSignal:
+    """The ``should_stop`` of a CLI run: the first SIGINT or SIGTERM asks the
+    run to stop at its next safe point (where it writes a checkpoint); a
+    second one raises KeyboardInterrupt at once.  The handlers are installed
+    for the ``with`` block (in the main thread only: Python allows no
+    other) and the previous ones put back after it."""
+
+    def __init__(self):
+        self.signum = None  # the first signal
+        self.aborted_by = None  # the second
+        self.output = None  # the run file, once known (for the messages)
+        self.finished = False  # the run file is written
+        self.newline = False  # a progress bar may hold the line
+        self._previous = {}
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous.clear()
+        return False
+
+    def _handle(self, signum, frame):
+        if self.signum is not None:
+            self.aborted_by = signum
+            raise KeyboardInterrupt
+        self.signum = signum
+        self._say("stopping at the next safe point to write a checkpoint (interrupt again to abort at once)")
+
+    def _say(self, msg):
+        # straight to the file descriptor: a signal handler may run in the
+        # middle of a buffered write to stderr (the progress bar's), where
+        # another write through the buffer would raise "reentrant call"
+        text = ("\n" if self.newline else "") + msg + "\n"
+        try:
+            os.write(sys.stderr.fileno(), text.encode())
+        except (AttributeError, OSError, ValueError):  # no file descriptor (a test runner's stream)
+            click.echo(msg, err=True)
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def exit_code(self) -> int:
+        import signal
+
+        return 128 + int(self.aborted_by or self.signum or signal.SIGINT)
+
+
+def _resume_command(out) -> str:
+    import shlex
+
+    return f"netfrac run --resume {shlex.quote(str(out))}"
+
+
+def _interrupted(stop, out, written) -> _Stopped:
+    """The exception for a run stopped at a safe point (RunInterrupted)."""
+    if written is None:
+        msg = "interrupted: no checkpoint written (checkpointing is off)"
+    else:
+        msg = f"interrupted: checkpoint written to {written}; continue with: {_resume_command(out)}"
+    return _Stopped(msg, stop.exit_code)
+
+
+def _aborted_message(out, finished) -> str:
+    from ..io import checkpoint_path
+
+    if out is not None and finished:
+        return f"aborted: the run had finished; wrote {out}"
+    if out is not None and checkpoint_path(out).is_file():
+        return (f"aborted: the checkpoint {checkpoint_path(out)} of an earlier safe point is kept; "
+                f"continue with: {_resume_command(out)}")
+    return "aborted: no checkpoint written; nothing to resume"
 
 
 def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
          seed, f_rms, strain_step,
          min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
-         fire_variant, force_criterion, onset, predictor, active_radius, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, no_plot, quiet):
-    from ..errors import ParameterError
+         fire_variant, force_criterion, onset, predictor, active_radius, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, force, no_plot, quiet,
+         stop=None):
+    from ..errors import ParameterError, RunInterrupted
     from ..io import read_lammps_data
     from ..minimize import FireOptions
     from ..network import NetworkSpec, ThresholdSpec
     from ..network.spec import draw_thresholds
     from ..protocol import ProtocolOptions
     from ..io import checkpoint_path
+    from ..io.checkpoint import checkpoint_files
     from ..simulation import Checkpointing, resume, simulate
     from dataclasses import replace
+
+    stop = _StopOnSignal() if stop is None else stop
+    stop.newline = not quiet
+
+    def not_started():
+        if stop():
+            raise _Stopped("interrupted before the run started; nothing written", stop.exit_code)
 
     if checkpoint_every_breaks < 0 or checkpoint_every_minutes < 0:
         raise ParameterError("checkpoint-every-breaks", "checkpoint intervals must be >= 0")
@@ -118,13 +235,17 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         out = ckpt.with_suffix("") if src.suffix == ".ckpt" else src
         if not ckpt.is_file():
             raise RunFileError(f"{ckpt}: no checkpoint to resume from")
+        stop.output = out
+        not_started()
         observers = [] if quiet else [_progress_observer()]
         try:
-            result = resume(ckpt, observers=observers, checkpoint=checkpointing(out))
+            result = resume(ckpt, observers=observers, checkpoint=checkpointing(out), should_stop=stop)
+        except RunInterrupted as exc:
+            raise _interrupted(stop, out, exc.checkpoint) from None
         finally:
             for obs in observers:
                 obs.close()
-        _finish(result, out, no_plot)
+        _finish(result, out, no_plot, stop)
         return
 
     if sum(x is not None for x in (threshold, threshold_range, threshold_weibull)) > 1:
@@ -138,6 +259,10 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     out = Path(output)
     if not out.parent.exists():
         raise ParameterError("output", f"folder {out.parent} does not exist")
+    if checkpoint_path(out).is_file() and not force:
+        raise ParameterError(
+            "output", f"{out} has a checkpoint of an unfinished run ({checkpoint_path(out)}); continue it with: "
+                      f"{_resume_command(out)}, or pass --force to start over (deletes the checkpoint)")
     fire_kw = {"f_rms": f_rms, "variant": int(fire_variant), "max_force_criterion": force_criterion == "both"}
     if dt_max is not None and dt_max != "auto":
         try:
@@ -168,7 +293,11 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
                            threshold=thr, boundary=boundary, seed=seed)
         from ..network import build_network
+        from ..network.memory import check_run_memory
 
+        # refuses an L whose network and run would not fit in the available memory
+        check_run_memory(spec.lattice, spec.size, spec.occupation, active_region=active_radius > 0,
+                         pictures=not no_plot)
         network = build_network(spec)  # validates L before the run starts
         source = {"kind": "generated"}
     if dt_max == "auto":
@@ -180,22 +309,36 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
         fire_kw.update(dt_max=dt, dt0=dt / 10)
     options = replace(options, fire=FireOptions(**fire_kw))
 
+    not_started()
+    if force:  # start over: an old checkpoint must not be mistaken for this run's
+        for p in checkpoint_files(out):
+            p.unlink(missing_ok=True)
+    stop.output = out
     observers = [] if quiet else [_progress_observer()]
     try:
         result = simulate(spec or NetworkSpec(), options, network=network, source=source, observers=observers,
-                          checkpoint=checkpointing(out))
+                          checkpoint=checkpointing(out), should_stop=stop)
+    except RunInterrupted as exc:
+        raise _interrupted(stop, out, exc.checkpoint) from None
     finally:
         for obs in observers:
             obs.close()
-    _finish(result, out, no_plot)
+    _finish(result, out, no_plot, stop)
 
 
-def _finish(result, out, no_plot):
-    from ..io import checkpoint_path, write_run
+def _finish(result, out, no_plot, stop=None):
+    from ..io import write_run
+    from ..io.checkpoint import checkpoint_files
 
     write_run(out, result)
-    checkpoint_path(out).unlink(missing_ok=True)  # the run file supersedes it
+    for p in checkpoint_files(out):  # the run file supersedes the checkpoint and its network file
+        p.unlink(missing_ok=True)
+    if stop is not None:
+        stop.finished = True
     click.echo(f"wrote {out}")
+    if stop is not None and stop():  # a signal after the run's last safe point: the run is written, stop here
+        raise _Stopped(f"interrupted: the run had finished; wrote {out} (pictures not drawn: netfrac plot {out})",
+                       stop.exit_code)
     if not no_plot:
         from ..analysis.plots import save_run_pictures
 
