@@ -174,7 +174,8 @@ def test_editing_protocol_in_place_never_pools_old_and_new_runs(tmp_path):
 
 def test_migrate_renames_schema_1_runs_to_current_ids(tmp_path):
     """Catches: a migration that maps ids by anything but the spec's own
-    plan (e.g. the wrong id function), or leaves the id inside the file."""
+    plan (e.g. the wrong id function), leaves the id inside the file, or
+    renames a checkpoint without its network sidecar."""
     text = ('[campaign]\nname = "m"\nseed = 5\n[grid]\nlattice = ["triangular"]\nsize = [8]\nconfigurations = 2\n'
             'occupation = [0.9]\n')
     spec = parse_spec(text, base=tmp_path)
@@ -185,12 +186,18 @@ def test_migrate_renames_schema_1_runs_to_current_ids(tmp_path):
     for t in tasks:
         (runs / f"{t.id}.h5").rename(runs / f"{run_id_v1(t.spec, t.options)}.h5")
     (runs / "ffffffffffffffff.h5").write_bytes(b"not ours")
+    # an unfinished run's checkpoint and its network sidecar travel together
+    old0 = run_id_v1(tasks[0].spec, tasks[0].options)
+    for suffix in (".h5.ckpt", ".h5.net"):
+        (runs / f"{old0}{suffix}").write_bytes(b"checkpoint")
     res = CliRunner().invoke(main, ["campaign", "migrate", str(spec.output)])
     assert res.exit_code == 0, res.output
     assert "renamed 2 runs" in res.output and "1 files not in the spec" in res.output
     assert sorted(p.stem for p in runs.glob("*.h5")) == sorted([t.id for t in tasks] + ["ffffffffffffffff"])
     for t in tasks:
         assert read_run(runs / f"{t.id}.h5").parameters["campaign"]["id"] == t.id
+    for suffix in (".h5.ckpt", ".h5.net"):
+        assert (runs / f"{tasks[0].id}{suffix}").is_file() and not (runs / f"{old0}{suffix}").exists()
 
 
 def test_duplicate_grid_values_are_an_error_naming_the_key():

@@ -6,7 +6,7 @@ scheme, the files of an existing folder keep their old names; the runner
 would not recognise them and would redo every run.  :func:`migrate` maps each
 old id to the current one through the folder's own ``campaign.toml`` (the
 spec planned under both schemes), renames ``runs/<old>.h5`` (and its
-checkpoint) and ``failures/<old>.json``, sets the id recorded inside each
+checkpoint and its network sidecar) and ``failures/<old>.json``, sets the id recorded inside each
 run file, and re-labels a committed ``runs.parquet`` (id, ``protocol_id``
 and the option columns of its runs).
 
@@ -42,7 +42,9 @@ def migrate(spec: CampaignSpec, *, dry_run: bool = False) -> dict:
     old_to_task = _id_map(spec)
     current = {t.id for t in old_to_task.values()}
     counts = {"renamed": 0, "current": 0, "unknown": 0, "table_rows": 0}
-    for sub, suffixes in (("runs", (".h5", ".h5.ckpt")), ("failures", (".json",))):
+    # a checkpoint travels with its network sidecar (netfrac.io.checkpoint)
+    sidecars = (".h5.ckpt", ".h5.net")
+    for sub, suffixes in (("runs", (".h5", *sidecars)), ("failures", (".json",))):
         folder = d / sub
         if not folder.is_dir():
             continue
@@ -54,13 +56,13 @@ def migrate(spec: CampaignSpec, *, dry_run: bool = False) -> dict:
                 continue
             stem = path.name[: -len(suffix)]
             if stem in current:
-                counts["current"] += suffix != ".h5.ckpt"
+                counts["current"] += suffix not in sidecars
                 continue
             task = old_to_task.get(stem)
             if task is None:
                 counts["unknown"] += 1
                 continue
-            counts["renamed"] += suffix != ".h5.ckpt"
+            counts["renamed"] += suffix not in sidecars
             if dry_run:
                 continue
             if suffix == ".h5":
