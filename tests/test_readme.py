@@ -82,15 +82,8 @@ GENERATED = {
 OTHER_PROGRAMS = {"pip", "python", "mkdocs", "pytest", "git", "bash"}
 
 
-#: Drift between README.md and the repository that is known and reported,
-#: tolerated until README.md is fixed (then this list can be emptied; an
-#: entry that is fixed already does no harm).  README.md names these files
-#: as ``netfrac/...``; they are ``src/netfrac/...``.
-KNOWN_README_DRIFT = {
-    "netfrac/campaign/spec.py",
-    "netfrac/io/runfile.py",
-    "netfrac/minimize/active.py",
-}
+#: Paths README.md may name that do not exist (none: every named path must).
+KNOWN_README_DRIFT: set[str] = set()
 
 
 @dataclass
