@@ -95,10 +95,11 @@ def test_observables_against_p_have_one_curve_per_lambda(stats, observable):
     assert symbol in ax.get_ylabel()
     cs = curves(ax)
     assert len(cs) == 2  # lambda = 0.03 and 0.1
-    assert sorted(t.get_text() for t in ax.get_legend().get_texts()) == ["λ = 0.03", "λ = 0.1"]
+    assert sorted(t.get_text() for t in ax.get_legend().get_texts()) == [r"$\lambda$ = 0.03", r"$\lambda$ = 0.1"]
     for c in cs:
         assert c.lines[0].get_xdata().tolist() == [0.65, 0.8]
-    assert "L = 20" in ax.get_title()  # the largest L by default
+    assert "$L$ = 20" in ax.get_title()  # the largest L by default
+    assert r"$\lambda$ per curve" in ax.get_title()
     # the plotted means are the ensemble means of the campaign
     g = stats.where(L=20, p=0.65, **{"lambda": 0.03})[0]
     ys = [c.lines[0].get_ydata()[0] for c in cs]
@@ -145,7 +146,9 @@ def test_strength_figure_draws_three_forms_and_names_the_preferred(stats, analys
     fig = fg.plot_strength_fits(s, a.strength)
     ax = fig.axes[0]
     assert r"\sigma_\mathrm{c}" in ax.get_ylabel() and len(curves(ax)) == 1 and len(lines(ax, "fit")) == 3
-    assert a.strength.fits[a.strength.preferred].formula in ax.get_title()
+    from netfrac.analysis.labels import formula
+
+    assert formula(a.strength.fits[a.strength.preferred].formula) in ax.get_title()
 
 
 def test_size_scaling_of_eps_p_and_delta_sigma_max(stats, analysis):
@@ -169,8 +172,9 @@ def test_N_f_against_L_for_several_force_tolerances(tmp_path):
     assert len(groups) == 1 and len(groups[0]) == 2
     ax = fg.plot_scaling(groups[0]).axes[0]
     assert len(curves(ax)) == 2
-    assert sorted(t.get_text() for t in ax.get_legend().get_texts() if "F_RMS" in t.get_text()) == [
-        "F_RMS = 0.0001", "F_RMS = 1e-05"]
+    assert sorted(t.get_text() for t in ax.get_legend().get_texts() if "F_" in t.get_text()) == [
+        r"$F_\mathrm{RMS}$ = 0.0001", r"$F_\mathrm{RMS}$ = 1e-05"]
+    assert r"$F_\mathrm{RMS}$ per curve" in ax.get_title() and r"$\lambda$ = 0.03" in ax.get_title()
 
 
 def test_collapse_figure(analysis):
@@ -215,12 +219,14 @@ def test_stress_strain_curves_one_run_and_several_L(runs):
     assert ax.get_xlabel() == r"strain $\epsilon$" and ax.get_ylabel() == r"stress $\sigma$ (reduced units, $(1/dV)\sum f r$)"
     ax = plot_stress_strain_runs(runs[::-1]).axes[0]
     assert len(ax.lines) == len(SIZES)
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == [f"L = {L}" for L in SIZES]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [f"$L$ = {L}" for L in SIZES]
     np.testing.assert_array_equal(ax.lines[0].get_ydata(), runs[0].steps["stress"])
 
 
 @pytest.mark.parametrize("state", ["initial", "peak", "final"])
 def test_network_picture_widths_follow_the_stretch(runs, state):
+    from netfrac.analysis.plots import bond_ratio, bond_scale
+
     r = runs[-1]
     fig = plot_network(r, state=state)
     ax = fig.axes[0]
@@ -230,12 +236,16 @@ def test_network_picture_widths_follow_the_stretch(runs, state):
     intact = cols[0]
     assert len(intact.get_segments()) == st.intact.sum()
     widths = np.asarray(intact.get_linewidths())
+    # the widths are the run's scale applied to s / lambda of each bond
+    ratio = bond_ratio(r.network, st.positions, st.box)[st.intact]
+    np.testing.assert_allclose(widths, bond_scale(r).widths(ratio))
     if state == "initial":
         # a network at rest carries no stretch: every bond drawn alike
         assert len(cols) == 1 and np.ptp(widths) == 0
     else:
+        assert len(cols[1].get_segments()) == 2 * st.n_broken > 0  # two stubs per broken bond
+    if state == "peak":
         assert np.ptp(widths) > 1.0
-        assert len(cols[1].get_segments()) == st.n_broken > 0
     assert state in ax.get_title()
 
 
