@@ -398,7 +398,7 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
         if a.strength is None or s is None:
             report.skipped[title] = a.reasons.get("strength", "no σ_c")
             continue
-        emit(f"strength_set{a.index:02d}", title, lambda s=s, a=a: fg.plot_strength_fits(s, a.strength, title=a.label))
+        emit(f"strength_set{a.index:02d}", title, lambda s=s, a=a: fg.plot_strength_fits(s, a.strength))
 
     # N_f against L for several F_RMS
     frms = fg.series_groups(stats.series("N_f", along="L", min_points=2), "f_rms")
@@ -414,8 +414,7 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
                     fits.append({"d_f": fractal_dimension(s.x, s.mean, sigma=s.weights()).fit})
                 except FitError:
                     fits.append(None)
-            fixed = {c: v for c, v in group[0].params.items() if c != "f_rms"}
-            return fg.plot_scaling(group, fits=fits, title=describe(fixed))
+            return fg.plot_scaling(group, fits=fits, title="N_f against L for several F_RMS")
         emit(f"N_f_frms_{k:02d}", f"N_f against L for several F_RMS ({k + 1})", make)
 
     # collapses
@@ -423,7 +422,7 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
         report.skipped.setdefault("Δσ_max collapse", reason)
     for k, c in enumerate(analysis.collapses):
         emit(f"collapse_{k:02d}", f"Δσ_max collapse: {c['label']}",
-             lambda c=c: fg.plot_collapse(c["collapse"], parameter=c["lambda"]))
+             lambda c=c: fg.plot_collapse(c["collapse"], parameter=c["lambda"], params=c["params"]))
 
     # pictures of single runs and avalanche statistics
     if run_pictures and "id" in table:
@@ -458,7 +457,7 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
             runs = [results[L] for L in sorted(results)]
             if len(runs) >= 2:
                 emit(f"stress_strain_set{a.index:02d}", f"stress-strain curves for several L: {a.label}",
-                     lambda runs=runs, a=a: plot_stress_strain_runs(runs, title=a.label))
+                     lambda runs=runs: plot_stress_strain_runs(runs))
             else:
                 report.skipped[f"stress-strain curves for several L: {a.label}"] = "only one L"
             big = runs[-1]
@@ -478,7 +477,7 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
                     dists[f"L = {L:g}"] = size_distribution(sizes)
             emit(f"avalanches_set{a.index:02d}", f"avalanche sizes: {a.label}",
                  lambda dists=dists, a=a: fg.plot_avalanche_sizes(
-                     dists, title=f"{a.label}; precursor avalanches (the failure avalanche left out)"))
+                     dists, title="precursor avalanches (the failure avalanche left out)", params=a.params))
 
     # numbers: fits.json and ensemble.csv
     fits = {"sets": [], "collapses": []}
