@@ -245,8 +245,6 @@ def _file_title(directory: Path, path: Path) -> str:
     return f"file {name}"
 
 
-
-
 def _fmt(v, err=None, digits: int = 4) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
@@ -443,7 +441,6 @@ def write_report(campaign_dir, *, output=None, formats: Sequence[str] = ("png", 
                 unreadable[path] = str(exc)
                 report.skipped[_file_title(directory, path)] = f"not drawn from: {exc}"
                 return None
-
 
         for a in analysis.sets:
             rows = {float(stats.keys["L"][g]): stats.rows[g] for g in _groups_of(stats, a.params)}
