@@ -195,3 +195,42 @@ def test_run_with_active_region_resumes_identically(tmp_path):
     for k in twin.breaks:
         assert np.array_equal(resumed.breaks[k], twin.breaks[k]), k
     assert np.array_equal(resumed.final_positions, twin.final_positions)
+
+
+def test_a_region_that_cannot_grow_falls_back_instead_of_looping():
+    """Catches: growing the region around failing nodes that are all inside
+    it already (possible with the RMS-only criterion, whose converged region
+    may keep a node above the far-force bound) and relaxing the same region
+    again for ever; such a round must fall back to a global relaxation."""
+    import signal
+
+    from netfrac.mechanics import reference
+    from netfrac.minimize import FireOptions, relax
+    from netfrac.minimize import active as A
+    from netfrac.minimize.fire import Workspace
+    from netfrac.network import NetworkSpec, build_network
+
+    net = build_network(NetworkSpec(size=24, occupation=0.85, seed=3, boundary="affine-walls"))
+    bottom, top = net.walls
+    frozen = np.concatenate([bottom, top]) * 2 + 1
+    pos, box = net.positions.copy(), net.box.copy()
+    pos[:, 1] *= 1.03
+    box[1, 1] *= 1.03
+    intact = np.ones(net.N_in, bool)
+    relax(pos, box, net, intact, FireOptions(f_rms=1e-9), Workspace(net, frozen))
+    touch = np.flatnonzero(np.isin(net.bonds, bottom).any(axis=1))
+    b = int(touch[np.argmax(reference.bond_strains(pos, box, net, intact)[touch])])
+    intact[b] = False
+    ar = A.ActiveRegion(net, A.ActiveRegionOptions(radius=3, max_fraction=1.0), Workspace(net, frozen))
+
+    def hang(signum, frame):
+        raise TimeoutError("the active region kept relaxing the same region")
+
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(60)
+    try:
+        res = ar.relax(pos, box, intact, b, FireOptions(max_force_criterion=False))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    assert res.converged and ar.stats.global_fallbacks == 1

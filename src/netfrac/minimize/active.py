@@ -188,7 +188,12 @@ class ActiveRegion:
             failing = np.flatnonzero(f2 > far2)
             if failing.size == 0:  # only the RMS test failed: grow where F_RMS is exceeded
                 failing = np.flatnonzero(f2 > tol2)
-            n_members = self._grow(failing, n_members, intact)
+            grown = self._grow(failing, n_members, intact)
+            if grown == n_members:
+                # the offending nodes are deep inside the region already: growing
+                # adds nothing, so relaxing again would loop for ever
+                break
+            n_members = grown
             rounds += 1
         self.in_region[self.members[:n_members]] = 0
         self.stats.grown += rounds
