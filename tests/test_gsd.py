@@ -14,7 +14,7 @@ from netfrac.io import read_gsd, read_lammps_data, write_gsd, write_lammps_data,
 from netfrac.io.gsd import box_matrix, hoomd_box
 from netfrac.mechanics import stress
 from netfrac.minimize import relax
-from netfrac.network import NetworkSpec, ThresholdSpec, build_network
+from netfrac.network import NetworkSpec, ThresholdSpec, bond_vectors_at_rest, build_network
 from netfrac.network.spec import draw_thresholds
 from netfrac.protocol import ProtocolOptions
 from netfrac.protocol.loading import make_loading
@@ -87,6 +87,38 @@ def test_gsd_read_back_with_gsd_equals_the_run_states(tmp_path, result, precisio
     back = read_gsd(path)
     assert [b["step"] for b in back] == [0, 1, 2]
     np.testing.assert_allclose(back[1]["positions"], states[1].positions, atol=atol)
+
+
+@pytest.mark.parametrize("run", ["result", "sheared"])
+def test_gsd_bond_image_gives_netfracs_bond_vectors_from_the_stored_positions(tmp_path, run, request):
+    """log/bonds/image: r_ij = p_j - p_i + H image_ij from the stored (wrapped,
+    centred) positions is netfrac's bond vector, intact and broken bonds,
+    at rest and in the failed (uniaxial or sheared) final state; it is the
+    minimum image OVITO draws for every bond shorter than half the box.
+    particles/image unwraps the nodes to netfrac's positions (OVITO's
+    "Unwrap trajectories"), moved by -H (1/2, 1/2).
+
+    Catches: the node images combined with the wrong sign (image_i -
+    image_j), or netfrac's bond shifts left out (bonds across the boundary
+    wrong)."""
+    res = request.getfixturevalue(run)
+    net = res.network
+    states = [network_state(res, s) for s in ("initial", "final")]
+    path = write_gsd(tmp_path / "b.gsd", net, states, precision="double")
+    with gsd.hoomd.open(path, mode="r") as f:
+        for frame, st in zip(f, states):
+            image = frame.log["bonds/image"]
+            assert image.shape == (net.N_in, 3) and image.dtype == np.int32 and np.all(image[:, 2] == 0)
+            p = frame.particles.position.astype(np.float64)[:, :2]
+            i, j = net.bonds[:, 0], net.bonds[:, 1]
+            r = p[j] - p[i] + image[:, :2] @ st.box.T
+            np.testing.assert_allclose(r, bond_vectors_at_rest(st.box, st.positions, net.bonds, net.shifts),
+                                       rtol=0, atol=1e-9)
+            frac = (p[j] - p[i]) @ np.linalg.inv(st.box).T
+            assert np.array_equal(image[:, :2], -np.round(frac))  # the minimum image here
+            assert np.any(image != 0)
+            unwrapped = p + frame.particles.image[:, :2] @ st.box.T
+            np.testing.assert_allclose(unwrapped, st.positions - st.box.sum(axis=1) / 2, rtol=0, atol=1e-9)
 
 
 def test_gsd_box_carries_the_shear_tilt_as_hoomd_tilt_factor(tmp_path, sheared):

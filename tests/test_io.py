@@ -4,8 +4,11 @@ import h5py
 import numpy as np
 import pytest
 
+from netfrac.analysis.states import network_state
 from netfrac.errors import ParameterError, RunFileError
 from netfrac.io import read_lammps_data, read_run, write_lammps_data, write_run
+from netfrac.io.lammps import header_input
+from netfrac.mechanics import energy, stress_tensor
 from netfrac.network import NetworkSpec, ThresholdSpec, build_network
 from netfrac.network.spec import draw_thresholds
 from netfrac.protocol import ProtocolOptions
@@ -145,3 +148,154 @@ def test_exported_network_runs_to_the_same_records(tmp_path, result):
     imported = read_lammps_data(path, threshold=draw_thresholds(SPEC.threshold, net.N_in, SPEC.seed))
     again = simulate(SPEC, ProtocolOptions(), network=imported)
     assert_same_records(result, again)
+
+
+def _sections(path):
+    """The data file's sections as LAMMPS reads them: {header line: rows of numbers}."""
+    out, name = {}, None
+    for raw in path.read_text().splitlines()[1:]:
+        line = raw.split("#")[0].strip()
+        if not line:
+            continue
+        if line[0].isalpha():
+            name = line
+            out[name] = []
+        elif name is not None:
+            out[name].append([float(w) for w in line.split()])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _as_lammps_computes(path, d):
+    """Energy and virial pressure tensor of a data file as LAMMPS's
+    bond_style harmonic computes them (E = K (r - r0)^2 through the minimum
+    image of the atom coordinates; p_ab = (1/V) sum r_a f_b, r = x_i - x_j,
+    f the force on i), from the file's text alone."""
+    text = path.read_text().splitlines()
+    lo_hi = {w.split()[2][0]: [float(x) for x in w.split()[:2]] for w in text if w.endswith("hi") and "lo" in w}
+    h = np.diag([lo_hi[a][1] - lo_hi[a][0] for a in "xyz"[:d]])
+    tilt = [w for w in text if w.endswith("xy xz yz")]
+    if tilt:
+        xy, xz, yz = (float(x) for x in tilt[0].split()[:3])
+        h[0, 1] = xy
+        if d == 3:
+            h[0, 2], h[1, 2] = xz, yz
+    sec = _sections(path)
+    coeffs = {int(t): (k, r0) for t, k, r0 in sec["Bond Coeffs"]}
+    atoms = sec["Atoms"]
+    x = np.empty((len(atoms), d))
+    x[atoms[:, 0].astype(int) - 1] = atoms[:, 3 : 3 + d]
+    bonds = sec["Bonds"].astype(int)
+    r = x[bonds[:, 2] - 1] - x[bonds[:, 3] - 1]
+    frac = r @ np.linalg.inv(h).T
+    r = r - np.round(frac) @ h.T
+    length = np.linalg.norm(r, axis=1)
+    k, r0 = np.array([coeffs[t] for t in bonds[:, 1]]).T
+    e = float(np.sum(k * (length - r0) ** 2))
+    f = (-2 * k * (length - r0) / length)[:, None] * r  # on atom i
+    return e, np.einsum("ma,mb->ab", r, f) / abs(np.linalg.det(h)), coeffs, bonds[:, 1]
+
+
+@pytest.mark.parametrize("state", ["peak", "final"])
+def test_lammps_file_has_harmonic_bond_coeffs_and_the_input_that_loads_it(tmp_path, result, state):
+    """What LAMMPS computes from the exported file, recomputed from its text
+    (CI has no LAMMPS; tests/test_lammps_roundtrip.py runs LAMMPS itself):
+    the header's input lines, one bond type per distinct rest length with
+    K = 1/(2 r0), the energy and the virial pressure p = -sigma (virial
+    convention) = -2 sigma (paper's) of the state.
+
+    Catches: K = 1 instead of 1/(2 r0); the Bond Coeffs section dropped;
+    the rest lengths ignored (r0 = the written lengths); bonds given the
+    wrong type; bond_style after read_data, or dimension 3, in the header."""
+    net = result.network
+    st = network_state(result, state)
+    assert st.n_broken > 0 and st.strain > 0
+    path = write_lammps_data(tmp_path / "n.data", box=st.box, positions=st.positions, bonds=net.bonds[st.intact],
+                             rest_length=net.rest_length[st.intact], shifts=net.shifts[st.intact])
+    lines = header_input(path)
+    assert lines[:5] == ["units lj", "dimension 2", "atom_style bond", "boundary p p p", "bond_style harmonic"]
+    assert lines[-1] == "read_data n.data" and lines[5].startswith("comm_modify cutoff ")
+    assert float(lines[5].split()[-1]) >= 2 * np.max(net.rest_length)
+    assert not any(c.startswith(("pair_style", "pair_coeff")) for c in lines)
+    e, p, coeffs, types = _as_lammps_computes(path, 2)
+    assert sorted(r0 for _, r0 in coeffs.values()) == sorted(np.unique(net.rest_length[st.intact]))
+    assert all(k == 0.5 / r0 for k, r0 in coeffs.values())
+    np.testing.assert_array_equal([coeffs[t][1] for t in types], net.rest_length[st.intact])
+    assert e == pytest.approx(energy(st.positions, st.box, net, st.intact), rel=1e-12, abs=1e-15)
+    paper = stress_tensor(st.positions, st.box, net, st.intact)
+    np.testing.assert_allclose(-p, 2 * paper, rtol=0, atol=1e-14)
+
+
+def test_strained_export_reads_back_with_its_rest_lengths(tmp_path, result):
+    """rest_length="bond-coeffs" reads r0 from the Bond Coeffs: a strained
+    state written with its bonds shuffled and flipped comes back with the
+    network's rest lengths in canonical order, so its energy and stress are
+    the state's; "geometry" (the default) reads the strained lengths as rest.
+
+    Catches: r0 taken from the geometry in "bond-coeffs" mode; the file's
+    r0 not reordered with the bonds (canonical order)."""
+    net = result.network
+    st = network_state(result, "peak")
+    rng = np.random.default_rng(3)
+    keep = np.flatnonzero(st.intact)[rng.permutation(int(st.intact.sum()))]
+    bonds, shifts = net.bonds[keep].copy(), net.shifts[keep].copy()
+    flip = rng.random(len(keep)) < 0.5
+    bonds[flip] = bonds[flip][:, ::-1]
+    shifts[flip] = -shifts[flip]
+    path = write_lammps_data(tmp_path / "s.data", box=st.box, positions=st.positions, bonds=bonds,
+                             rest_length=net.rest_length[keep], shifts=shifts)
+    back = read_lammps_data(path, rest_length="bond-coeffs")
+    assert back.metadata["rest_length"] == "bond-coeffs"
+    assert np.array_equal(back.bonds, net.bonds[st.intact])
+    assert np.array_equal(back.rest_length, net.rest_length[st.intact])
+    all_intact = np.ones(back.N_in, bool)
+    assert energy(back.positions, back.box, back, all_intact) == pytest.approx(
+        energy(st.positions, st.box, net, st.intact), rel=1e-12)
+    np.testing.assert_allclose(stress_tensor(back.positions, back.box, back, all_intact),
+                               stress_tensor(st.positions, st.box, net, st.intact), rtol=0, atol=1e-14)
+    geometric = read_lammps_data(path)
+    assert geometric.metadata["rest_length"] == "geometry"
+    assert energy(geometric.positions, geometric.box, geometric, all_intact) < 1e-25
+    with pytest.raises(ValueError, match="rest_length"):
+        read_lammps_data(path, rest_length="coeffs")
+
+
+_BASE = ("t\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n0 4 xlo xhi\n0 4 ylo yhi\n\n{coeffs}"
+         "Atoms # bond\n\n1 1 1 0 0 0\n2 1 1 1 0 0\n\nBonds\n\n1 1 1 2\n")
+
+
+@pytest.mark.parametrize(
+    "coeffs, match",
+    [
+        ("", "needs a Bond Coeffs section"),
+        ("Bond Coeffs # gromos\n\n1 0.5 1.0\n\n", "this file's are 'gromos'"),
+        ("Bond Coeffs # harmonic\n\n1 1.0 1.0\n\n", "K = 1 is not 1 / \\(2 r0\\)"),
+        ("Bond Coeffs # harmonic\n\n2 0.5 1.0\n\n", "bond type 1 has no Bond Coeffs line"),
+    ],
+)
+def test_bond_coeffs_mode_refuses_what_is_not_netfracs_springs(tmp_path, coeffs, match):
+    """Catches: a non-harmonic style, a stiffness other than mu = 1 or a
+    bond type without coefficients read silently as rest lengths."""
+    path = tmp_path / "c.data"
+    path.write_text(_BASE.format(coeffs=coeffs))
+    with pytest.raises(ParameterError, match=match):
+        read_lammps_data(path, rest_length="bond-coeffs")
+    assert read_lammps_data(path).rest_length.tolist() == [1.0]  # the geometry reads it
+
+
+def test_writer_refuses_a_bond_whose_minimum_image_is_not_netfracs(tmp_path):
+    """A bond longer than half the box: LAMMPS would take the other image.
+
+    Catches: the image check dropped, or the wrapped images combined with
+    the wrong sign (then every bond crossing the boundary is refused, which
+    the state exports above would show)."""
+    box = np.diag([3.0, 3.0])
+    pos = np.array([[0.2, 0.5], [1.9, 0.5], [2.9, 0.5]])
+    with pytest.raises(ValueError, match="longer than half"):
+        write_lammps_data(tmp_path / "x.data", box=box, positions=pos, bonds=[[0, 1]], shifts=[[0, 0]])
+    with pytest.raises(ValueError, match="span half the box"):
+        write_lammps_data(tmp_path / "x.data", box=box, positions=pos[[0, 0]] + [[0, 0], [1.5, 0]], bonds=[[0, 1]])
+    # across the boundary, through netfrac's image (-1 along x) and node 2 wrapped from x = -0.1
+    path = write_lammps_data(tmp_path / "ok.data", box=box, positions=pos[[0, 2]] - [[0, 0], [3.0, 0]],
+                             bonds=[[0, 1]], shifts=[[0, 0]])
+    assert read_lammps_data(path).rest_length == pytest.approx([0.3])
+    assert not list(tmp_path.glob("x.data"))

@@ -22,9 +22,30 @@ One frame per state.  What a frame holds:
   (docs/model.md §2; the force chains), ``threshold``,
   ``rest_length``, and any extra arrays the caller gives (e.g. the break
   order).
+- ``log/bonds/image`` (int32, 3 per bond): netfrac's image of the bond
+  between the stored positions, r_ij = p_j - p_i + H image_ij (p as
+  stored: wrapped and centred), for intact and broken bonds alike; strain,
+  ratio and tension are computed through it.
 - ``log/*`` (global attributes in OVITO): ``strain``, ``stress``,
   ``n_broken`` of the state (names without a slash: OVITO ignores global
   log entries with one).
+
+Bonds in OVITO.  GSD has no per-bond image, so OVITO's GSD reader gives
+every bond the *minimum image* between the stored (wrapped) positions (it
+computes the bonds' "Periodic Image" property itself) and draws it there,
+whereas netfrac follows each bond through the image it
+tracks (``Network.shifts``), which the per-bond arrays above use and
+``log/bonds/image`` holds.  The two agree for every bond shorter than half
+the box (every intact bond of a run in practice); a longer one, e.g. a
+broken bond across a wide-open crack, is drawn by OVITO through the other
+side of the box while its logged strain is netfrac's.  ``particles/image``
+loads in OVITO as the particles' "Periodic Image", which its "Unwrap
+trajectories" modifier uses: the unwrapped positions are then netfrac's,
+moved by half the box diagonal, -H (1/2, ..., 1/2) (OVITO's cell is
+centred, as HOOMD's is).
+OVITO still draws the bonds by its own rule; ``log/bonds/image`` (a bond
+property named ``image`` in OVITO) is there for scripts that need
+netfrac's bond vectors.
 """
 
 from __future__ import annotations
@@ -77,9 +98,12 @@ def _frame(network, state, index: int, bond_data: dict):
     box = np.asarray(state.box, dtype=np.float64)
     intact = np.asarray(state.intact, dtype=bool)
     centred, image = _wrap_centred(pos, box)
+    i, j = network.bonds[:, 0], network.bonds[:, 1]
+    bond_image = (network.shifts.astype(np.int32) + image[j] - image[i]).astype(np.int32)
     if d == 2:
         centred = np.column_stack([centred, np.zeros(len(centred))])
         image = np.column_stack([image, np.zeros(len(image), dtype=np.int32)])
+        bond_image = np.column_stack([bond_image, np.zeros(len(bond_image), dtype=np.int32)])
     frame = gsd.hoomd.Frame()
     frame.configuration.step = index
     frame.configuration.box = hoomd_box(box)
@@ -101,6 +125,7 @@ def _frame(network, state, index: int, bond_data: dict):
     frame.log["bonds/tension"] = np.where(intact, strain, 0.0)
     frame.log["bonds/threshold"] = np.asarray(network.threshold, dtype=np.float64)
     frame.log["bonds/rest_length"] = np.asarray(network.rest_length, dtype=np.float64)
+    frame.log["bonds/image"] = np.ascontiguousarray(bond_image)
     for name, values in bond_data.items():
         values = np.asarray(values)
         if values.shape[0] != network.N_in:

@@ -1,22 +1,74 @@
 """LAMMPS data files (atom_style bond): export a network state, import a network.
 
-Export writes the nodes as atoms (id = node + 1, molecule 1, type 1) wrapped
-into the box, and the chosen bonds (id = position in the list + 1, type 1),
-so LAMMPS ``read_data`` takes the file as it is (``atom_style bond``,
-``bond_style harmonic``; 2D boxes get a thin z range around 0).
+**Export** (:func:`write_lammps_data`) writes a file that LAMMPS loads as it
+is, with the input lines that load it in its header:
 
-Import reads such a file back: positions from the Atoms section, bonds from
-the Bonds section put in canonical order (i < j, sorted; a file this module
-wrote is already in it, so its bonds keep their order and ids; otherwise
-``metadata["file_bond_index"]`` maps each bond to its line in the file), the box from the header (orthogonal, or
-triclinic with xy/xz/yz), periodic images of bonds by the minimum-image
-convention, and rest lengths equal to the bond lengths as read (so the
-network is at rest).  A file is two-dimensional when all z coordinates are
-equal.
+- the nodes as atoms (id = node + 1, molecule 1, atom type 1, mass 1),
+  wrapped into the box, with the periodic image each was wrapped from (so
+  LAMMPS's unwrapped coordinates are netfrac's positions); 2D boxes get a
+  thin z range around 0;
+- the chosen bonds (id = position in the list + 1) and a ``Bond Coeffs #
+  harmonic`` section.  netfrac's spring energy (mu / 2 l0) (l - l0)^2 with
+  mu = 1 (docs/model.md §2) is LAMMPS's ``bond_style harmonic``
+  E = K (r - r0)^2 with r0 = l0 and K = 1 / (2 l0), i.e. K = 1/2 for unit
+  springs.  There is **one bond type per distinct rest length** (exact
+  float64 values, written so that they read back bit for bit): a generated
+  lattice has a handful of types (its rest lengths are 1 up to the last
+  bits: 5 for a triangular L = 8 network, 10 at L = 256), and a network
+  whose rest lengths all differ (one read from another program) gets one
+  type per bond, which LAMMPS takes as well.  Each type's r0 and K are
+  those of its bonds exactly, so LAMMPS's energy is netfrac's to rounding;
+- a header comment with the LAMMPS input that loads the file::
+
+      units lj
+      dimension 2            (3 for a 3D network)
+      atom_style bond
+      boundary p p p
+      bond_style harmonic
+      comm_modify cutoff C   (C = twice the longest bond, at least 2)
+      read_data FILE
+
+  No pair style: only the bonds interact, so no ``special_bonds`` is
+  needed.  ``bond_style`` must come before ``read_data`` (the file carries
+  the Bond Coeffs).  Without a pair cutoff, the communication cutoff is
+  what keeps a bond's partner across a periodic or processor boundary
+  among the ghost atoms (LAMMPS 22 Jul 2025 loaded and minimized these
+  files without it, on one and on two processes; the line is for other
+  versions and for bonds that stretch later).  LAMMPS warns "Inconsistent image flags": a network that spans
+  the periodic box has no image flags that unwrap every bond short, and
+  the warning does not touch the bonded forces (minimum image).
+
+LAMMPS computes a bond through the minimum image of the wrapped positions;
+netfrac through the image it tracks (``Network.shifts``).  They agree for
+every bond shorter than half the box; given ``shifts``, the writer checks
+it and refuses a bond they disagree on.
+
+Energy and stress in LAMMPS: ``pe`` is netfrac's energy (``thermo_modify
+norm no``: in lj units thermo divides by the atom count); the virial part
+of LAMMPS's pressure tensor (``compute ID all pressure NULL virial``) is
+p_ab = -(1/V) sum r_a f_b = -sigma_ab in netfrac's virial convention and
+-d sigma_ab in the stored (paper's) convention, V the box volume (area in
+2D).  Under the ``affine-walls`` boundary netfrac's stored stress divides
+by the slab between the walls, not the box (docs/model.md §2).
+tests/test_lammps_roundtrip.py runs LAMMPS on such files.
+
+**Import** (:func:`read_lammps_data`) reads such a file, or one from another
+program: positions from the Atoms section, bonds from the Bonds section put
+in canonical order (i < j, sorted; a file this module wrote is already in
+it, so its bonds keep their order and ids; otherwise
+``metadata["file_bond_index"]`` maps each bond to its line in the file),
+the box from the header (orthogonal, or triclinic with xy/xz/yz), periodic
+images of bonds by the minimum-image convention.  Rest lengths are the
+bond lengths as read (``rest_length="geometry"``, the default: the network
+is at rest, whatever state the file shows), or the r0 of the file's
+harmonic Bond Coeffs (``rest_length="bond-coeffs"``: a strained state
+exported with its rest lengths reads back as that strained state).  A file
+is two-dimensional when all z coordinates are equal.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -34,16 +86,98 @@ _ATOM_COLUMNS = {  # atom style -> (index of x, number of leading columns)
     "full": 4,
 }
 
+REST_LENGTH_SOURCES = ("geometry", "bond-coeffs")
 
-def write_lammps_data(path, *, box, positions, bonds, title: str = "netfrac network") -> Path:
-    """Write positions and bonds as a LAMMPS data file (atomically)."""
+#: the header line after which the LAMMPS input that loads the file follows
+INPUT_MARKER = "# LAMMPS input that loads this file:"
+_INPUT_PREFIX = "#     "
+
+
+def lammps_input(data_name: str, dim: int, comm_cutoff: float) -> list[str]:
+    """The LAMMPS input lines that load a data file this module wrote (the
+    ones its header lists)."""
+    return [
+        "units lj",
+        f"dimension {dim}",
+        "atom_style bond",
+        "boundary p p p",
+        "bond_style harmonic",
+        f"comm_modify cutoff {comm_cutoff:g}",
+        f"read_data {data_name}",
+    ]
+
+
+def header_input(path) -> list[str]:
+    """The LAMMPS input lines listed in the header of a file this module wrote."""
+    lines, found = [], False
+    for raw in Path(path).read_text().splitlines()[1:]:
+        if not raw.startswith("#"):
+            break
+        if raw.strip() == INPUT_MARKER:
+            found = True
+        elif found:
+            if not raw.startswith(_INPUT_PREFIX):
+                break
+            lines.append(raw[len(_INPUT_PREFIX):].strip())
+    return lines
+
+
+def write_lammps_data(path, *, box, positions, bonds, rest_length=None, shifts=None,
+                      title: str = "netfrac network") -> Path:
+    """Write positions and bonds as a LAMMPS data file (atomically).
+
+    Parameters
+    ----------
+    box, positions : the state's box matrix (d, d) and node positions (N, d).
+    bonds : (M, 2) node indices of the bonds to write (e.g. the intact ones:
+        ``network.bonds[intact]``).
+    rest_length : (M,) rest length of each bond (``network.rest_length[intact]``).
+        None takes the bond lengths as written, i.e. declares the state at
+        rest: right for a network at rest, wrong (zero energy) for a strained
+        state, which needs its rest lengths.
+    shifts : (M, d) netfrac's image of each bond (``network.shifts[intact]``),
+        optional: given, a bond whose minimum image (what LAMMPS computes)
+        is not netfrac's raises ValueError, as does a bond spanning half
+        the box either way.
+    title : the file's first line.
+    """
     path = Path(path)
     box = np.asarray(box, dtype=np.float64)
     d = box.shape[0]
     pos = np.asarray(positions, dtype=np.float64)
+    bonds = np.asarray(bonds, dtype=np.int64).reshape(-1, 2)
+    inv = np.linalg.inv(box)
     # wrap into the box; a node already inside keeps its coordinates bit for bit
-    image = np.floor(pos @ np.linalg.inv(box).T).astype(np.int64)
+    image = np.floor(pos @ inv.T).astype(np.int64)
     wrapped = pos - image @ box.T
+    i, j = bonds[:, 0], bonds[:, 1]
+    frac = (wrapped[j] - wrapped[i]) @ inv.T
+    half = np.isclose(np.abs(frac - np.round(frac)), 0.5, rtol=0, atol=1e-9).any(axis=1)
+    if half.any():
+        raise ValueError(f"{int(half.sum())} bond(s) span half the box (first: bond {int(np.argmax(half))}): "
+                         "LAMMPS's minimum image is ambiguous")
+    minimum = -np.round(frac).astype(np.int64)
+    if shifts is not None:
+        tracked = np.asarray(shifts, dtype=np.int64).reshape(-1, d) + image[j] - image[i]
+        off = np.any(tracked != minimum, axis=1)
+        if off.any():
+            raise ValueError(f"{int(off.sum())} bond(s) (first: bond {int(np.argmax(off))}) are longer than half "
+                             "the box: LAMMPS's minimum image is not netfrac's image of the bond")
+    vectors = bond_vectors_at_rest(box, wrapped, bonds, minimum)
+    length = np.linalg.norm(vectors, axis=1)
+    if rest_length is None:
+        r0 = length
+    else:
+        r0 = np.asarray(rest_length, dtype=np.float64).reshape(-1)
+        if r0.shape != (len(bonds),):
+            raise ValueError(f"rest_length needs one value per bond ({len(bonds)}), got {r0.shape[0]}")
+    if np.any(~(r0 > 0)):
+        raise ValueError("every rest length must be positive")
+    values, type_of = np.unique(r0, return_inverse=True)
+    if values.size == 0:  # no bond: one placeholder type keeps the file loadable
+        values = np.array([1.0])
+    cutoff = max(2.0, math.ceil(20.0 * float(length.max(initial=0.0))) / 10.0)
+
     if d == 2:
         wrapped = np.column_stack([wrapped, np.zeros(len(wrapped))])
         image = np.column_stack([image, np.zeros(len(image), dtype=np.int64)])
@@ -53,12 +187,22 @@ def write_lammps_data(path, *, box, positions, bonds, title: str = "netfrac netw
     xy = box[0, 1]
     g = lambda v: f"{float(v):.17g}"  # noqa: E731  (round-trips exactly)
     lines = [
-        f"{title}",
+        " ".join(str(title).split()) or "netfrac network",
+        "# netfrac spring network: energy sum (l - l0)^2 / (2 l0) over the bonds = LAMMPS bond_style",
+        "# harmonic E = K (r - r0)^2 with r0 = l0, K = 1 / (2 l0); one bond type per distinct rest length.",
+        "# Only the bonds interact (no pair style).",
+        INPUT_MARKER,
+        *(_INPUT_PREFIX + c for c in lammps_input(path.name, d, cutoff)),
+        "# pe is netfrac's energy (thermo_modify norm no); the virial pressure tensor",
+        "# (compute pressure NULL virial) is p_ab = -sigma_ab in the virial convention (1/V),",
+        f"# -{d} sigma_ab in netfrac's stored (paper's, 1/dV) convention. LAMMPS warns 'Inconsistent image",
+        "# flags': a periodic network spans the box, so no image flags unwrap every bond; bonds use the",
+        "# minimum image (netfrac's image for every bond shorter than half the box).",
         "",
         f"{len(pos)} atoms",
         f"{len(bonds)} bonds",
         "1 atom types",
-        "1 bond types",
+        f"{len(values)} bond types",
         "",
         f"0 {g(box[0, 0])} xlo xhi",
         f"0 {g(box[1, 1])} ylo yhi",
@@ -66,12 +210,15 @@ def write_lammps_data(path, *, box, positions, bonds, title: str = "netfrac netw
     ]
     if xy != 0 or xz != 0 or yz != 0:
         lines.append(f"{g(xy)} {g(xz)} {g(yz)} xy xz yz")
-    lines += ["", "Masses", "", "1 1.0", "", "Atoms # bond", ""]
+    lines += ["", "Masses", "", "1 1.0", "", "Bond Coeffs # harmonic", ""]
+    for t, v in enumerate(values):
+        lines.append(f"{t + 1} {g(0.5 / v)} {g(v)}")
+    lines += ["", "Atoms # bond", ""]
     for k, (x, im) in enumerate(zip(wrapped, image)):
         lines.append(f"{k + 1} 1 1 {g(x[0])} {g(x[1])} {g(x[2])} {im[0]} {im[1]} {im[2]}")
     lines += ["", "Bonds", ""]
-    for k, (i, j) in enumerate(np.asarray(bonds)):
-        lines.append(f"{k + 1} 1 {int(i) + 1} {int(j) + 1}")
+    for k, ((a, b), t) in enumerate(zip(bonds, type_of)):
+        lines.append(f"{k + 1} {int(t) + 1} {int(a) + 1} {int(b) + 1}")
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return path
@@ -81,7 +228,33 @@ def _bad(path, msg):
     return ParameterError("network", f"{path}: {msg}")
 
 
-def read_lammps_data(path, threshold=None) -> Network:
+def _coeff_rest_lengths(path, sections, styles, bond_types):
+    """r0 per bond from a harmonic Bond Coeffs section (rest_length="bond-coeffs")."""
+    if "Bond Coeffs" not in sections:
+        raise _bad(path, "rest_length='bond-coeffs' needs a Bond Coeffs section")
+    style = styles.get("Bond Coeffs") or "harmonic"
+    if style != "harmonic":
+        raise _bad(path, f"rest_length='bond-coeffs' reads harmonic Bond Coeffs (this file's are {style!r})")
+    r0 = {}
+    for ln in sections["Bond Coeffs"]:
+        words = ln.split()
+        if len(words) != 3:
+            raise _bad(path, "harmonic Bond Coeffs lines need: type K r0")
+        try:
+            t, k, r = int(words[0]), float(words[1]), float(words[2])
+        except ValueError:
+            raise _bad(path, "non-numeric entry in the Bond Coeffs section") from None
+        if not r > 0 or not math.isclose(k, 0.5 / r, rel_tol=1e-9):
+            raise _bad(path, f"bond type {t}: K = {k:g} is not 1 / (2 r0) = {0.5 / r:g} (netfrac's springs have "
+                             "mu = 1); read with rest_length='geometry' to keep the geometry only")
+        r0[t] = r
+    missing = sorted(set(int(t) for t in bond_types) - set(r0))
+    if missing:
+        raise _bad(path, f"bond type {missing[0]} has no Bond Coeffs line")
+    return np.array([r0[int(t)] for t in bond_types], dtype=np.float64)
+
+
+def read_lammps_data(path, threshold=None, rest_length: str = "geometry") -> Network:
     """Read a network from a LAMMPS data file.
 
     ``threshold`` gives the rupture thresholds: an array (one per bond, in
@@ -89,9 +262,15 @@ def read_lammps_data(path, threshold=None) -> Network:
     ``lambda n: draw_thresholds(spec, n, seed)``).  ``None`` reads the
     geometry only: every threshold is then 1 (a bond breaks at twice its
     rest length), a placeholder to replace before simulating.
+    ``rest_length``: "geometry" (the bond lengths as read: the network is
+    at rest) or "bond-coeffs" (r0 of the file's harmonic Bond Coeffs, whose
+    K must be 1 / (2 r0): netfrac's unit springs); ``metadata["rest_length"]``
+    says which.
     Raises :class:`~netfrac.errors.ParameterError` naming ``network`` for a
     missing or malformed file.
     """
+    if rest_length not in REST_LENGTH_SOURCES:
+        raise ValueError(f"rest_length must be one of {', '.join(REST_LENGTH_SOURCES)} (got {rest_length!r})")
     path = Path(path)
     try:
         text = path.read_text()
@@ -100,7 +279,7 @@ def read_lammps_data(path, threshold=None) -> Network:
     lines = text.splitlines()
     counts, bounds, tilt = {}, {}, (0.0, 0.0, 0.0)
     sections: dict[str, list[str]] = {}
-    style = "bond"
+    styles: dict[str, str] = {}  # section -> the style its header comment names
     k = 1
     try:
         while k < len(lines):
@@ -117,9 +296,9 @@ def read_lammps_data(path, threshold=None) -> Network:
             elif words[-3:] == ["xy", "xz", "yz"]:
                 tilt = tuple(float(w) for w in words[:3])
             elif words[0][0].isalpha():
-                name = words[0]
-                if name == "Atoms" and "#" in raw:
-                    style = raw.split("#")[1].strip() or "bond"
+                name = " ".join(words)
+                if "#" in raw:
+                    styles[name] = raw.split("#", 1)[1].strip()
                 body = []
                 while k < len(lines) and not lines[k].strip():
                     k += 1
@@ -130,6 +309,7 @@ def read_lammps_data(path, threshold=None) -> Network:
     except (ValueError, IndexError):
         raise _bad(path, f"malformed line {k}") from None
 
+    style = styles.get("Atoms") or "bond"
     for need in ("atoms", "bonds"):
         if need not in counts:
             raise _bad(path, f"no '{need}' count in the header")
@@ -162,6 +342,7 @@ def read_lammps_data(path, threshold=None) -> Network:
         bj = np.array([index_of[int(a)] for a in bond_rows[:, 3]], dtype=np.int32)
     except KeyError as exc:
         raise _bad(path, f"bond refers to a missing atom {exc}") from None
+    file_r0 = _coeff_rest_lengths(path, sections, styles, bond_rows[:, 1]) if rest_length == "bond-coeffs" else None
 
     three = "z" in bounds and not np.all(xyz[:, 2] == xyz[0, 2])
     d = 3 if three else 2
@@ -187,9 +368,10 @@ def read_lammps_data(path, threshold=None) -> Network:
         order, bonds, shifts = canonical_bond_order(bonds, shifts)
     except ValueError as exc:
         raise _bad(path, str(exc)) from None
-    rest = np.linalg.norm(bond_vectors_at_rest(box, positions, bonds, shifts), axis=1)
-    if np.any(rest <= 0):
+    geometric = np.linalg.norm(bond_vectors_at_rest(box, positions, bonds, shifts), axis=1)
+    if np.any(geometric <= 0):
         raise _bad(path, "a bond has zero length")
+    rest = geometric if file_r0 is None else file_r0[order]
     if threshold is None:
         thr = np.ones(len(bonds))
     else:
@@ -205,5 +387,5 @@ def read_lammps_data(path, threshold=None) -> Network:
         size=0,
         z_max=0,
         n_lattice_bonds=len(bonds),
-        metadata={"file_bond_index": order},
+        metadata={"file_bond_index": order, "rest_length": rest_length},
     )
