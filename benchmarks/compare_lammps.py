@@ -69,7 +69,7 @@ class Lammps:
         self.f_tol = float(f_rms * np.sqrt(net.n_nodes)) if norm == "two" else float(f_rms)
         for c in (
             "units lj", "dimension 2", "atom_style bond", "boundary p p p", "atom_modify map array",
-            f"read_data {data_file}", "mass 1 1.0", "bond_style harmonic", "bond_coeff 1 0.5 1.0",
+            "bond_style harmonic", f"read_data {data_file}", "mass 1 1.0",  # Bond Coeffs are in the file
             "pair_style zero 1.5", "pair_coeff * *", "special_bonds lj 1 1 1", "comm_modify cutoff 2.0",
             "neighbor 0.5 bin", "neigh_modify every 10 delay 0 check yes",
             "timestep 0.04", "min_style fire",

@@ -49,7 +49,8 @@ def main(argv=None):
     # LAMMPS: the final state's intact bonds (atom_style bond; read_data in LAMMPS).
     final = states[-1]
     data_path = write_lammps_data(out / "final.data", box=final.box, positions=final.positions,
-                                  bonds=net.bonds[final.intact], title="netfrac final state")
+                                  bonds=net.bonds[final.intact], rest_length=net.rest_length[final.intact],
+                                  shifts=net.shifts[final.intact], title="netfrac final state")
     back = read_lammps_data(data_path)   # geometry only: thresholds are placeholders
     print(f"{data_path}: {back.n_nodes} atoms, {back.N_in} bonds")
 
