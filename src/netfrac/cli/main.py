@@ -562,14 +562,39 @@ def _campaign_dir_spec(directory):
 @click.option("--retry-failed", is_flag=True, help="Run the failed runs again.")
 @click.option("-q", "--quiet", is_flag=True)
 def campaign_run(spec_file, workers, scheduler, retry_failed, quiet):
-    """Run every unfinished run of SPEC_FILE (TOML); safe to interrupt and restart."""
-    from ..campaign import run_campaign
+    """Run every unfinished run of SPEC_FILE (TOML); safe to interrupt and restart.
 
-    spec = _load_campaign(spec_file)
-    if workers is not None and workers < 0:
-        raise _Exit2("--workers: must be >= 0")
-    st = run_campaign(spec, workers=workers, scheduler=scheduler, retry_failed=retry_failed, progress=not quiet)
+    SIGINT (Ctrl-C) or SIGTERM stops it within seconds: no new run starts,
+    runs in progress write a checkpoint, the exit status is 130 or 143, and
+    the same command continues.  Several of these commands on one folder
+    share its runs.  The exit status is 1 when runs failed."""
+    import signal
+
+    from ..campaign.runner import StopRequest, continue_command, run_campaign, stop_on_signals
+
+    stop = StopRequest()
+    with stop_on_signals(stop):  # from here on a signal stops the campaign cleanly
+        spec = _load_campaign(spec_file)
+        if workers is not None and workers < 0:
+            raise _Exit2("--workers: must be >= 0")
+        st = run_campaign(spec, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+                          progress=not quiet, stop=stop)
     click.echo(f"{spec.output}: {st['done']} done, {st['failed']} failed, {st['remaining']} remaining of {st['total']}")
+    ctx = click.get_current_context()
+    if st.stopped:
+        name = signal.Signals(st.signal).name if st.signal else "a stop request"
+        s = st.session
+        cut = f", {s['cut']} cut at their last checkpoint" if s["cut"] else ""
+        again = continue_command(spec_file, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+                                 quiet=quiet)
+        click.echo(f"interrupted by {name}: {s['interrupted']} runs in progress stopped at a checkpoint{cut}; "
+                   f"continue with:\n  {again}", err=True)
+        ctx.exit(128 + st.signal if st.signal else 1)
+    if st.failed_runs:
+        n, now = len(st.failed_runs), st.session["failed"]
+        click.echo(f"{n} run{'s' if n != 1 else ''} failed ({now} in this call): "
+                   f"`netfrac campaign status {spec.output}` lists them, --retry-failed runs them again", err=True)
+        ctx.exit(1)
 
 
 @campaign.command("status")
