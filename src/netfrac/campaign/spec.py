@@ -82,6 +82,27 @@ _SECTIONS = {
 }
 
 
+def _did_you_mean(word: str, known) -> str:
+    """"; did you mean 'x'?" for the known name nearest to ``word``
+    (:func:`difflib.get_close_matches`), or "" when none is near."""
+    import difflib
+
+    near = difflib.get_close_matches(word, sorted(known), n=1)
+    return f"; did you mean {near[0]!r}?" if near else ""
+
+
+def _unknown_key_hint(section: str, key: str) -> str:
+    """What follows "unknown key" for ``[section] key``: where the key
+    belongs if another section has it, else the nearest key of the section,
+    else the section's keys."""
+    if key in _SECTIONS:
+        return f"; [{key}] is a section of its own"
+    home = [s for s, keys in _SECTIONS.items() if key in keys]
+    if home:
+        return f"; it is a [{home[0]}] key"
+    return _did_you_mean(key, _SECTIONS[section]) or f"; known: {', '.join(sorted(_SECTIONS[section]))}"
+
+
 @dataclass(frozen=True)
 class RunTask:
     """One run of a campaign."""
@@ -156,12 +177,13 @@ def parse_spec(text: str, base: Path = Path(".")) -> CampaignSpec:
         raise CampaignSpecError("toml", str(exc)) from None
     for section, body in doc.items():
         if section not in _SECTIONS:
-            raise CampaignSpecError(section, f"unknown section; known: {', '.join(sorted(_SECTIONS))}")
+            raise CampaignSpecError(section, "unknown section" + (
+                _did_you_mean(section, _SECTIONS) or f"; known: {', '.join(sorted(_SECTIONS))}"))
         if not isinstance(body, dict):
             raise CampaignSpecError(section, "must be a table")
         for key in body:
             if key not in _SECTIONS[section]:
-                raise CampaignSpecError(f"{section}.{key}", "unknown key")
+                raise CampaignSpecError(f"{section}.{key}", f"unknown key{_unknown_key_hint(section, key)}")
     camp = doc.get("campaign", {})
     grid = doc.get("grid")
     if not grid:

@@ -8,6 +8,7 @@ a good one, gives its row instead.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +20,10 @@ def _flat_row(summary: dict) -> dict:
     FIRE option as ``protocol.NAME`` / ``fire.NAME`` columns, and their hash
     ``protocol_id``, which ensembles group by), status, observables (stresses
     in the paper's convention, named in ``stress_convention``) and timing.
-    A given (imported) network has lattice "custom" and no L or p (nan)."""
+    A given (imported) network has lattice "custom" and no L (None) or p (nan).
+    Counts and indices are integers, None where missing (:func:`_int`): the
+    table stores them as nullable int64 columns (:func:`integer_columns`)."""
+    from ..observables.observables import INTEGER_OBSERVABLES
     from .spec import protocol_id_of
 
     p = summary["parameters"]
@@ -31,7 +35,7 @@ def _flat_row(summary: dict) -> dict:
     row = {
         "id": p.get("campaign", {}).get("id", summary.get("id")),
         "lattice": net.get("lattice", "custom") if not given else "custom",
-        "L": float(net["size"]) if not given else nan,
+        "L": _int(net["size"]) if not given else None,
         "p": float(net["occupation"]) if not given else nan,
         "dilution": net.get("dilution", "") if not given else "",
         "boundary": net.get("boundary", "periodic"), "loading": prot.get("loading", "uniaxial"),
@@ -39,8 +43,8 @@ def _flat_row(summary: dict) -> dict:
         "lambda_min": thr.get("minimum", nan), "lambda_max": thr.get("maximum", nan),
         "weibull_shape": thr.get("shape", nan), "weibull_scale": thr.get("scale", nan),
         "f_rms": prot["fire"]["f_rms"],
-        "seed": int(net["seed"]) if "seed" in net else int(source.get("threshold_seed", -1)),
-        "configuration": p.get("campaign", {}).get("configuration", -1),
+        "seed": _int(net["seed"] if "seed" in net else source.get("threshold_seed")),
+        "configuration": _int(p.get("campaign", {}).get("configuration")),
         "source": source.get("file", source.get("kind", "generated")),
         "source_sha256": source.get("sha256", ""),
         "dim": int(summary["dim"]) if "dim" in summary else _dim(net),
@@ -48,20 +52,80 @@ def _flat_row(summary: dict) -> dict:
         "status": summary["status"], "reason": summary["reason"],
         "stress_convention": "paper",
     }
+    ints = _integer_option_columns()
     for k, v in prot.items():
         if k != "fire":
-            row[f"protocol.{k}"] = _cell(v)
+            row[f"protocol.{k}"] = _cell(v, f"protocol.{k}" in ints)
     for k, v in prot["fire"].items():
-        row[f"fire.{k}"] = _cell(v)
+        row[f"fire.{k}"] = _cell(v, f"fire.{k}" in ints)
     for k, v in summary["observables"].items():
-        row[k] = float(v) if v is not None else float("nan")
-    for k in ("wall_seconds", "relaxations", "iterations", "local_relaxations"):
-        row[k] = float(summary["timing"].get(k, float("nan")))
+        if k in INTEGER_OBSERVABLES:
+            row[k] = _int(v)
+        else:
+            row[k] = float(v) if v is not None else float("nan")
+    row["wall_seconds"] = float(summary["timing"].get("wall_seconds", float("nan")))
+    for k in _INTEGER_TIMING:
+        row[k] = _int(summary["timing"].get(k))
     return row
 
 
-def _cell(v):
-    """An option value as a Parquet cell of one fixed type per column."""
+#: Timing entries that are counts.
+_INTEGER_TIMING = ("relaxations", "iterations", "local_relaxations")
+
+
+def _int(v):
+    """A count or index as an int; None where it is missing or undefined
+    (None, nan).  ValueError for a value that is not a whole number."""
+    if v is None:
+        return None
+    if isinstance(v, float):
+        if v != v:
+            return None
+        if not v.is_integer():
+            raise ValueError(f"expected a whole number (got {v!r})")
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"expected a whole number (got {v!r})")
+    return int(v)
+
+
+def integer_columns(columns) -> list:
+    """The columns among ``columns`` that hold integers (nullable int64 in
+    Parquet): L, seed, configuration, dim, the counting observables, the
+    timing counts, and every integer ProtocolOptions / FireOptions field
+    (``protocol.NAME``, ``fire.NAME``)."""
+    from ..observables.observables import INTEGER_OBSERVABLES
+
+    ints = {"L", "seed", "configuration", "dim", *INTEGER_OBSERVABLES, *_INTEGER_TIMING,
+            *_integer_option_columns()}
+    return [c for c in columns if c in ints]
+
+
+@functools.cache
+def _integer_option_columns() -> frozenset:
+    """``protocol.NAME`` / ``fire.NAME`` of every ProtocolOptions and
+    FireOptions field typed int (or int | None)."""
+    import dataclasses
+    import typing
+
+    from ..minimize import FireOptions
+    from ..protocol import ProtocolOptions
+
+    out = set()
+    for prefix, cls in (("protocol", ProtocolOptions), ("fire", FireOptions)):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            kinds = set(typing.get_args(hints[f.name])) or {hints[f.name]}
+            if int in kinds:
+                out.add(f"{prefix}.{f.name}")
+    return frozenset(out)
+
+
+def _cell(v, integer: bool = False):
+    """An option value as a Parquet cell of one fixed type per column: an
+    int (None where unset) in an ``integer`` column, else a float (nan
+    where unset), a bool or a string."""
+    if integer:
+        return _int(v)
     if v is None:
         return float("nan")
     if isinstance(v, bool):
@@ -143,11 +207,23 @@ def collect_table(directory, output=None, *, verify_data: bool = True) -> Collec
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             result.skipped[path] = str(exc) if str(exc).startswith(str(path)) else \
                 f"{path}: corrupt failure record ({_one_line(exc)})"
-    table = pa.Table.from_pylist(rows) if rows else pa.table({"id": pa.array([], pa.string())})
+    table = _table(rows) if rows else pa.table({"id": pa.array([], pa.string())})
     with atomic_path(result.path) as tmp:
         pq.write_table(table, tmp)
     result.rows = len(rows)
     return result
+
+
+def _table(rows):
+    """The rows as a pyarrow table: integer columns (:func:`integer_columns`)
+    as nullable int64, every other column of the type pyarrow infers."""
+    import pyarrow as pa
+
+    names = list(dict.fromkeys(k for row in rows for k in row))
+    ints = set(integer_columns(names))
+    inferred = pa.Table.from_pylist(rows).schema
+    schema = pa.schema([pa.field(n, pa.int64()) if n in ints else inferred.field(n) for n in names])
+    return pa.Table.from_pylist(rows, schema=schema)
 
 
 def collect(directory, output=None, *, verify_data: bool = True) -> Path:

@@ -34,41 +34,156 @@ def main():
     """Athermal quasi-static fracture of disordered elastic spring networks."""
 
 
-@main.command()
-@click.option("--lattice", default="triangular", show_default=True, help="Lattice name.")
-@click.option("-L", "--size", type=int, default=64, show_default=True, help="Linear size L (nodes per row).")
-@click.option("-p", "--occupation", type=float, default=0.65, show_default=True, help="Bond occupation probability p.")
-@click.option("--dilution", type=click.Choice(["bernoulli", "exact"]), default="bernoulli", show_default=True)
-@click.option("--threshold", type=float, default=None, help="Rupture threshold lambda for all bonds [default: 0.03].")
-@click.option("--threshold-range", type=float, nargs=2, default=None, metavar="MIN MAX", help="Thresholds uniform on [MIN, MAX].")
-@click.option("--threshold-weibull", type=float, nargs=2, default=None, metavar="SHAPE SCALE", help="Weibull thresholds.")
-@click.option("--boundary", default="periodic", show_default=True,
-              help="periodic, free-x, constant-area or affine-walls.")
-@click.option("--loading", default="uniaxial", show_default=True, help="uniaxial (along y) or shear.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--f-rms", type=float, default=1e-5, show_default=True, help="Force tolerance F_RMS (RMS and max node force).")
-@click.option("--strain-step", type=float, default=1e-3, show_default=True, help="Base strain step.")
-@click.option("--min-strain-step", type=float, default=1e-5, show_default=True, help="Smallest refined strain step.")
-@click.option("--fixed-step", is_flag=True, help="Never refine the strain step (paper Fig. S4a).")
-@click.option("--max-overshoot", type=float, default=0.0, show_default=True, help="Refine a one-bond crossing while r_max > 1 + this.")
-@click.option("--max-strain", type=float, default=10.0, show_default=True, help="Stop at this strain.")
-@click.option("--max-breaks", type=int, default=None, help="Stop after this many breaks.")
-@click.option("--dt-max", default=None, help="FIRE maximum time step, or 'auto' (half the stability "
-              "limit from the largest Hessian eigenvalue) [default: 0.4].")
-@click.option("--max-iter", type=int, default=None, help="FIRE iteration cap per relaxation.")
-@click.option("--fire-variant", type=click.Choice(["1", "2"]), default="1", show_default=True,
-              help="FIRE (Bitzek 2006) or FIRE 2.0 (Guenole 2020).")
-@click.option("--force-criterion", type=click.Choice(["both", "rms"]), default="both", show_default=True,
-              help="Relaxed when RMS and max node force < F_RMS (the paper), or the RMS force only.")
-@click.option("--onset", type=click.Choice(["bracket", "decade"]), default="bracket", show_default=True,
-              help="How a refined strain step is chosen.")
-@click.option("--predictor", type=click.Choice(["secant", "affine"]), default="secant", show_default=True,
-              help="Start of a strain-step relaxation.")
-@click.option("--active-radius", type=int, default=0, show_default=True,
-              help="After a break relax only a region of this many bond hops around it first, grown where a "
-                   "global force check fails (0: relax the whole network).")
-@click.option("--network", "network_file", type=click.Path(dir_okay=False), default=None, help="Take the network from a LAMMPS data file.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True)
+class _FloatOrAuto(click.ParamType):
+    """A number, or "auto" (resolved by the API: :func:`netfrac.minimize.fire.fire_options_for`)."""
+
+    name = "float|auto"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and value.strip().lower() == "auto":
+            return "auto"
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            self.fail(f"must be a number or 'auto' (got {value!r})", param, ctx)
+
+
+#: Option types that differ from the field's own type.
+_FIELD_TYPES = {"dt_max": _FloatOrAuto()}
+
+#: Older option names that still work: more names for a field's own option
+#: (" /--NAME": a name that turns a flag off).
+_FIELD_ALIASES = {"refine": [" /--fixed-step"], "variant": ["--fire-variant"]}
+
+
+def _option_fields():
+    """(field, type) of every ProtocolOptions and FireOptions field that
+    becomes an option (``fire``, the nested FireOptions, is expanded)."""
+    import dataclasses
+    import typing
+
+    from ..minimize import FireOptions
+    from ..protocol import ProtocolOptions
+
+    out = []
+    for cls in (ProtocolOptions, FireOptions):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            kind = hints[f.name]
+            if dataclasses.is_dataclass(kind):
+                continue
+            args = [a for a in typing.get_args(kind) if a is not type(None)]
+            out.append((f, args[0] if args else kind))
+    return out
+
+
+def _field_option(f, kind) -> click.Option:
+    """The option of one ProtocolOptions / FireOptions field: --NAME (the
+    field's name with dashes), its help text and choices from the field's
+    metadata, its default the field's default."""
+    dashed = f.name.replace("_", "-")
+    meta = f.metadata
+    help_text = meta.get("help", "")
+    default = f.default
+    if kind is bool:
+        return click.Option([f.name, f"--{dashed}/--no-{dashed}", *_FIELD_ALIASES.get(f.name, [])],
+                            default=default, show_default=True, help=help_text)
+    if "choices" in meta:
+        choices = tuple(meta["choices"])
+        back = {str(c): c for c in choices}
+        return click.Option([f.name, f"--{dashed}", *_FIELD_ALIASES.get(f.name, [])],
+                            type=click.Choice(list(back)), default=None if default is None else str(default),
+                            show_default=True, help=help_text,
+                            callback=lambda ctx, param, v: None if v is None else back[v])
+    click_type = _FIELD_TYPES.get(f.name, {int: click.INT, float: click.FLOAT}.get(kind, click.STRING))
+    return click.Option([f.name, f"--{dashed}", *_FIELD_ALIASES.get(f.name, [])], type=click_type,
+                        default=default, show_default=default is not None, help=help_text)
+
+
+def _network_options() -> list:
+    from ..lattice.unitcell import LATTICE_ALIASES, LATTICES
+    from ..network.network import BOUNDARIES
+    from ..network.spec import DILUTIONS
+
+    lattices = [*LATTICES, *(a.upper() for a in LATTICE_ALIASES)]
+    option = click.Option
+    return [
+        option(["lattice", "--lattice"], type=click.Choice(lattices, case_sensitive=False), default="triangular",
+               show_default=True, help="Lattice, by name or alias, any case (netfrac lattices lists them)."),
+        option(["size", "-L", "--size"], type=int, default=64, show_default=True,
+               help="Linear size L (nodes per row)."),
+        option(["occupation", "-p", "--occupation"], type=float, default=0.65, show_default=True,
+               help="Bond occupation probability p."),
+        option(["dilution", "--dilution"], type=click.Choice(DILUTIONS), default="bernoulli", show_default=True,
+               help="bernoulli: each lattice bond kept with probability p (the paper's); exact: exactly "
+                    "round(p N_max) bonds kept."),
+        option(["threshold", "--threshold"], type=float, default=None,
+               help="Rupture threshold lambda for all bonds [default: 0.03]."),
+        option(["threshold_range", "--threshold-range"], type=float, nargs=2, default=None, metavar="MIN MAX",
+               help="Thresholds uniform on [MIN, MAX]."),
+        option(["threshold_weibull", "--threshold-weibull"], type=float, nargs=2, default=None,
+               metavar="SHAPE SCALE", help="Weibull thresholds of this shape and scale."),
+        option(["boundary", "--boundary"], type=click.Choice(BOUNDARIES), default="periodic", show_default=True,
+               help="periodic (box x fixed), free-x (no bond crosses x), constant-area (L_x = L_x0 / (1 + eps)), "
+                    "affine-walls (y not periodic; the bottom and top rows move affinely)."),
+        option(["seed", "--seed"], type=int, default=0, show_default=True,
+               help="Seed of the dilution and the thresholds: a run is a pure function of its parameters and "
+                    "this."),
+        option(["network_file", "--network"], type=click.Path(dir_okay=False), default=None,
+               help="Take the network from a LAMMPS data file (periodic; no lattice, L or p)."),
+    ]
+
+
+def _run_options() -> list:
+    """The options of ``netfrac run`` that need netfrac's modules: the
+    network's, then one per ProtocolOptions and FireOptions field (generated,
+    so that the CLI, the API and the campaign keys cannot diverge), and the
+    older names that still work."""
+    opts = _network_options()
+    for f, kind in _option_fields():
+        opts.append(_field_option(f, kind))
+        if f.name == "max_force_criterion":
+            opts.append(click.Option(
+                ["force_criterion", "--force-criterion"], type=click.Choice(["both", "rms"]), default=None,
+                help="Older form of --max-force-criterion (both) / --no-max-force-criterion (rms)."))
+    return opts
+
+
+class _RunCommand(click.Command):
+    """``netfrac run``.  Its options that need netfrac's modules
+    (:func:`_run_options`) are made the first time ``params`` is read, so
+    that ``netfrac --help`` imports none of them.  Bad input, a value click
+    rejects included, is one line naming the option, exit status 2."""
+
+    def __init__(self, *args, **kw):
+        self._made = None
+        super().__init__(*args, **kw)
+
+    @property
+    def params(self):
+        if self._made is None:
+            self._made = [*_run_options(), *self._declared]
+        return self._made
+
+    @params.setter
+    def params(self, value):
+        self._declared, self._made = list(value), None
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.BadParameter as exc:
+            opts = exc.param.opts if exc.param is not None else []
+            name = next((o for o in opts if o.startswith("--")), exc.param_hint or "run")
+            raise _Exit2(f"{name}: {exc.message}") from None
+        except click.UsageError as exc:
+            raise _Exit2(f"{exc.format_message()} (netfrac run --help lists the options)") from None
+
+
+@main.command(cls=_RunCommand, short_help="Run one simulation to failure.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default="run.h5", show_default=True,
+              help="The run file (HDF5); the pictures go next to it (run_stress_strain.png and run_network.png "
+                   "for run.h5).")
 @click.option("--checkpoint-every-breaks", type=int, default=50, show_default=True,
               help="Checkpoint (OUTPUT.ckpt) after this many more breaks; 0: never by count.")
 @click.option("--checkpoint-every-minutes", type=float, default=5.0, show_default=True,
@@ -82,16 +197,23 @@ def main():
 def run(**kw):
     """Run one simulation to failure and write its run file and pictures.
 
-    Ctrl-C (SIGINT) or SIGTERM stops the run at its next safe point with a
-    checkpoint, exit status 130 or 143; `netfrac run --resume OUTPUT`
-    continues it.  A second Ctrl-C aborts at once.  A size whose estimated
-    memory exceeds the machine's available memory is refused."""
+    Every ProtocolOptions and FireOptions field is an option of the same
+    name (--NAME, dashes for underscores); an option not given keeps
+    the field's default.  Ctrl-C (SIGINT) or SIGTERM stops the run at its
+    next safe point with a checkpoint, exit status 130 or 143; `netfrac run
+    --resume OUTPUT` continues it.  A second Ctrl-C aborts at once.  A size
+    whose estimated memory exceeds the machine's available memory is
+    refused."""
+    from click.core import ParameterSource
+
     from ..errors import ParameterError, RunFileError
 
+    ctx = click.get_current_context()
+    given = {name for name in kw if ctx.get_parameter_source(name) is not ParameterSource.DEFAULT}
     stop = _StopOnSignal()
     try:
         with stop:
-            _run(**kw, stop=stop)
+            _run(kw, given, stop=stop)
     except (ParameterError, RunFileError) as exc:
         _fail(exc)
     except KeyboardInterrupt:  # a second signal, or one before the handlers were in place
@@ -194,22 +316,92 @@ def _aborted_message(out, finished) -> str:
     return "aborted: no checkpoint written; nothing to resume"
 
 
-def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, threshold_weibull, boundary, loading,
-         seed, f_rms, strain_step,
-         min_strain_step, fixed_step, max_overshoot, max_strain, max_breaks, dt_max, max_iter,
-         fire_variant, force_criterion, onset, predictor, active_radius, network_file, output, checkpoint_every_breaks, checkpoint_every_minutes, resume_file, force, no_plot, quiet,
-         stop=None):
+def _option_values(kw: dict, given: set) -> tuple[dict, dict]:
+    """The ProtocolOptions and FireOptions values given on the command line,
+    by field name (a field not given keeps the dataclass's default); the
+    older --force-criterion sets max_force_criterion."""
+    from ..errors import ParameterError
+
+    protocol, fire = {}, {}
+    fire_names = _fire_field_names()
+    for f, _ in _option_fields():
+        if f.name in given:
+            (fire if f.name in fire_names else protocol)[f.name] = kw[f.name]
+    if "force_criterion" in given:
+        value = kw["force_criterion"] == "both"
+        if fire.get("max_force_criterion", value) != value:
+            raise ParameterError("force-criterion", "contradicts --max-force-criterion / --no-max-force-criterion")
+        fire["max_force_criterion"] = value
+    return protocol, fire
+
+
+def _fire_field_names() -> set:
+    import dataclasses
+
+    from ..minimize import FireOptions
+
+    return {f.name for f in dataclasses.fields(FireOptions)}
+
+
+#: The compiled kernels every run calls (module, function): the first run
+#: compiles them (seconds), later ones load them from Numba's disk cache.
+_RUN_KERNELS = (
+    ("netfrac.mechanics._kernels", "add_forces"),
+    ("netfrac.mechanics._kernels", "energy"),
+    ("netfrac.mechanics._kernels", "virial_sum"),
+    ("netfrac.mechanics._kernels", "max_ratio"),
+    ("netfrac.minimize._fire", "fire_relax"),
+    ("netfrac.protocol._connectivity", "wraps"),
+    ("netfrac.protocol._connectivity", "rejoined"),
+)
+
+#: None: look for the kernels' cache index files where Numba keeps them; a
+#: folder: look there instead (by file name; the tests point it at an empty one).
+_KERNEL_CACHE_DIR = None
+
+
+def _kernels_cached() -> bool | None:
+    """Whether Numba's disk cache holds every kernel of :data:`_RUN_KERNELS`
+    (an index file that matches the kernel's source); None if that cannot be
+    told (caching off, or a Numba whose cache internals differ).  Cheap: one
+    small file read per kernel, no compilation."""
+    import importlib
+
+    try:
+        for module, name in _RUN_KERNELS:
+            cache_file = getattr(importlib.import_module(module), name)._cache._cache_file
+            if _KERNEL_CACHE_DIR is not None:
+                if not (Path(_KERNEL_CACHE_DIR) / Path(cache_file._index_path).name).is_file():
+                    return False
+            elif not cache_file._load_index():
+                return False
+    except Exception:  # noqa: BLE001 - only a hint is at stake
+        return None
+    return True
+
+
+def _say_if_compiling(quiet: bool) -> None:
+    if not quiet and _kernels_cached() is False:
+        click.echo("compiling kernels (once; cached afterwards)...", err=True)
+
+
+def _run(kw: dict, given: set, stop=None):
+    """``netfrac run`` with its option values ``kw`` (``given``: the names
+    given on the command line)."""
     from ..errors import ParameterError, RunInterrupted
     from ..io import read_lammps_data
-    from ..minimize import FireOptions
+    from ..minimize.fire import fire_options_for
     from ..network import NetworkSpec, ThresholdSpec
     from ..network.spec import draw_thresholds
     from ..protocol import ProtocolOptions
     from ..io import checkpoint_path
     from ..io.checkpoint import checkpoint_files
     from ..simulation import Checkpointing, resume, simulate
-    from dataclasses import replace
 
+    quiet, no_plot, output = kw["quiet"], kw["no_plot"], kw["output"]
+    threshold, threshold_range, threshold_weibull = kw["threshold"], kw["threshold_range"], kw["threshold_weibull"]
+    checkpoint_every_breaks, checkpoint_every_minutes = kw["checkpoint_every_breaks"], kw["checkpoint_every_minutes"]
+    network_file, seed = kw["network_file"], kw["seed"]
     stop = _StopOnSignal() if stop is None else stop
     stop.newline = not quiet
 
@@ -227,16 +419,17 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
             every_seconds=checkpoint_every_minutes * 60 or None,
         )
 
-    if resume_file is not None:
+    if kw["resume_file"] is not None:
         from ..errors import RunFileError
 
-        src = Path(resume_file)
+        src = Path(kw["resume_file"])
         ckpt = src if src.suffix == ".ckpt" else checkpoint_path(src)
         out = ckpt.with_suffix("") if src.suffix == ".ckpt" else src
         if not ckpt.is_file():
             raise RunFileError(f"{ckpt}: no checkpoint to resume from")
         stop.output = out
         not_started()
+        _say_if_compiling(quiet)
         observers = [] if quiet else [_progress_observer()]
         try:
             result = resume(ckpt, observers=observers, checkpoint=checkpointing(out), should_stop=stop)
@@ -259,26 +452,17 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
     out = Path(output)
     if not out.parent.exists():
         raise ParameterError("output", f"folder {out.parent} does not exist")
-    if checkpoint_path(out).is_file() and not force:
+    if checkpoint_path(out).is_file() and not kw["force"]:
         raise ParameterError(
             "output", f"{out} has a checkpoint of an unfinished run ({checkpoint_path(out)}); continue it with: "
                       f"{_resume_command(out)}, or pass --force to start over (deletes the checkpoint)")
-    fire_kw = {"f_rms": f_rms, "variant": int(fire_variant), "max_force_criterion": force_criterion == "both"}
-    if dt_max is not None and dt_max != "auto":
-        try:
-            dt_max = float(dt_max)
-        except ValueError:
-            raise ParameterError("dt-max", f"must be a number or 'auto' (got {dt_max!r})") from None
-        fire_kw.update(dt_max=dt_max, dt0=min(FireOptions().dt0, dt_max))
-    if max_iter is not None:
-        fire_kw["max_iter"] = max_iter
-    options = ProtocolOptions(
-        strain_step=strain_step, min_strain_step=min_strain_step, refine=not fixed_step,
-        max_overshoot=max_overshoot, max_strain=max_strain, max_breaks=max_breaks, loading=loading,
-        onset=onset, predictor=predictor, active_radius=active_radius,
-        fire=FireOptions(**fire_kw),
-    )
-    network, source = None, None
+    protocol_kw, fire_kw = _option_values(kw, given)
+
+    def make_options(network=None):  # the one place the run's options are built
+        return ProtocolOptions(**protocol_kw, fire=fire_options_for(network, **fire_kw))
+
+    # bad values are refused before the network is built, unless --dt-max auto needs the network
+    options = None if fire_kw.get("dt_max") == "auto" else make_options()
     if network_file is not None:
         import hashlib
 
@@ -287,33 +471,28 @@ def _run(*, lattice, size, occupation, dilution, threshold, threshold_range, thr
                   "sha256": hashlib.sha256(Path(network_file).read_bytes()).hexdigest(),
                   "threshold": thr.to_dict(), "threshold_seed": int(seed)}
         spec = None  # the network is the file's: no lattice, L or p of the CLI's
-        if boundary != "periodic":
+        if kw["boundary"] != "periodic":
             raise ParameterError("boundary", "an imported network is used as it is (periodic)")
     else:
-        spec = NetworkSpec(lattice=lattice, size=size, occupation=occupation, dilution=dilution,
-                           threshold=thr, boundary=boundary, seed=seed)
+        spec = NetworkSpec(lattice=kw["lattice"], size=kw["size"], occupation=kw["occupation"],
+                           dilution=kw["dilution"], threshold=thr, boundary=kw["boundary"], seed=seed)
         from ..network import build_network
         from ..network.memory import check_run_memory
 
         # refuses an L whose network and run would not fit in the available memory
-        check_run_memory(spec.lattice, spec.size, spec.occupation, active_region=active_radius > 0,
+        check_run_memory(spec.lattice, spec.size, spec.occupation, active_region=kw["active_radius"] > 0,
                          pictures=not no_plot)
         network = build_network(spec)  # validates L before the run starts
         source = {"kind": "generated"}
-    if dt_max == "auto":
-        import numpy as np
-
-        from ..minimize.fire import stable_dt_max
-
-        dt = stable_dt_max(network.positions, network.box, network, np.ones(network.N_in, bool))
-        fire_kw.update(dt_max=dt, dt0=dt / 10)
-    options = replace(options, fire=FireOptions(**fire_kw))
+    if options is None:  # --dt-max auto: derived from the network (fire_options_for)
+        options = make_options(network)
 
     not_started()
-    if force:  # start over: an old checkpoint must not be mistaken for this run's
+    if kw["force"]:  # start over: an old checkpoint must not be mistaken for this run's
         for p in checkpoint_files(out):
             p.unlink(missing_ok=True)
     stop.output = out
+    _say_if_compiling(quiet)
     observers = [] if quiet else [_progress_observer()]
     try:
         result = simulate(spec or NetworkSpec(), options, network=network, source=source, observers=observers,
@@ -348,7 +527,10 @@ def _finish(result, out, no_plot, stop=None):
 
 
 class _progress_observer:
-    """tqdm display: strain, stress, bonds broken, relaxations per second."""
+    """One status line on stderr, redrawn at most every 0.5 s: strain,
+    stress, bonds broken so far, relaxations per second and the time
+    elapsed.  There is no total: a run ends when the network fails, which
+    is not known in advance."""
 
     def __init__(self):
         import time
@@ -356,8 +538,10 @@ class _progress_observer:
         from tqdm import tqdm
 
         self._time = time.perf_counter
+        self._interval = tqdm.format_interval
         self.t0 = self._time()
-        self.bar = tqdm(desc="relaxations", unit="relax", file=sys.stderr, mininterval=0.5, dynamic_ncols=True)
+        self.first = None  # relaxations at the first record (a resumed run starts at its checkpoint's)
+        self.bar = tqdm(file=sys.stderr, mininterval=0.5, bar_format="{desc}")
         self.last = 0
 
     def __call__(self, record, state):
@@ -365,10 +549,16 @@ class _progress_observer:
 
         if isinstance(record, EndRecord):
             return
+        if self.first is None:
+            self.first = self.last = state.relaxations
+        elapsed = self._time() - self.t0
+        rate = (state.relaxations - self.first) / elapsed if elapsed > 0 else 0.0
+        stress = getattr(record, "stress", getattr(record, "stress_after", float("nan")))
+        self.bar.set_description_str(
+            f"strain {state.strain:.5f}  stress {stress:.3g}  breaks {state.n_broken}  "
+            f"{rate:.3g} relaxations/s  {self._interval(elapsed)} elapsed", refresh=False)
         self.bar.update(state.relaxations - self.last)
         self.last = state.relaxations
-        stress = getattr(record, "stress", getattr(record, "stress_after", float("nan")))
-        self.bar.set_postfix_str(f"strain {state.strain:.5f}  stress {stress:.3e}  broken {state.n_broken}", refresh=False)
 
     def close(self):
         self.bar.close()
@@ -395,12 +585,18 @@ def _summary_dict(result) -> dict:
 
 
 def _print_summary(result):
-    from ..observables import OBSERVABLE_NAMES
+    """The status and every observable: name, symbol, value, meaning
+    (:data:`netfrac.observables.observables.OBSERVABLE_INFO`)."""
+    from ..observables.observables import OBSERVABLE_INFO, OBSERVABLE_NAMES
 
     click.echo(f"status: {result.status} ({result.reason})")
+    if result.parameters.get("protocol", {}).get("loading") == "shear":
+        click.echo("  (a shear run: its strains are gamma and its stresses tau = sigma_xy)")
     for k in OBSERVABLE_NAMES:
+        symbol, meaning = OBSERVABLE_INFO[k]
         v = result.observables.get(k)
-        click.echo(f"  {k:16s} {v:.6g}" if isinstance(v, float) else f"  {k:16s} {v}")
+        value = f"{v:.6g}" if isinstance(v, float) else f"{v}"
+        click.echo(f"  {k:16s} {symbol:14s} {value:>11s}  {meaning}")
     t = result.timing
     if t:
         click.echo(f"  {'wall time':16s} {t.get('wall_seconds', float('nan')):.3g} s, "
@@ -417,7 +613,7 @@ def _load(path):
         _fail(exc)
 
 
-@main.command()
+@main.command(short_help="Print a run's parameters, status and observables.")
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: observables, parameters, status.")
 @click.option("--curve", is_flag=True, help="The per-step curve as CSV.")
@@ -455,7 +651,7 @@ def _conventions():
     return conventions
 
 
-@main.command()
+@main.command(short_help="Write a network state as LAMMPS data or GSD.")
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["lammps-data", "gsd"]), default="lammps-data", show_default=True,
               help="lammps-data: LAMMPS data file (atom_style bond); gsd: HOOMD GSD for OVITO and freud.")
@@ -490,7 +686,7 @@ def export(run_file, fmt, state, precision, output):
     click.echo(f"wrote {out}")
 
 
-@main.command()
+@main.command(short_help="Draw a run's curve, network and damage map.")
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Stem of the picture files [default: RUN].")
 @click.option("--state", type=click.Choice(["initial", "final", "peak"]), default="final", show_default=True,
@@ -508,7 +704,7 @@ def plot(run_file, output, state, formats):
         click.echo(f"wrote {p}")
 
 
-@main.command()
+@main.command(short_help="List the lattices: d, z_max, p_iso, sizes.")
 @click.option("-L", "--size", type=int, default=64, show_default=True, help="Linear size L at which to count nodes and bonds.")
 def lattices(size):
     """List the registered lattices: dimension, z_max, p_iso and the size at L."""
@@ -530,7 +726,7 @@ def lattices(size):
             click.echo(f"{head} {uc.n_nodes(size):12d} {uc.n_bonds(size):12d}")
 
 
-@main.group()
+@main.group(short_help="Grids of runs: run, status, collect, migrate.")
 def campaign():
     """Grids of runs: run (resumable), status, collect into Parquet."""
 
@@ -597,7 +793,7 @@ def campaign_run(spec_file, workers, scheduler, retry_failed, quiet):
         ctx.exit(1)
 
 
-@campaign.command("status")
+@campaign.command("status", short_help="Runs done, failed, remaining; files to check.")
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("--quick", is_flag=True, help="Check run files' attributes and layout only, not their arrays.")
 def campaign_status_cmd(directory, quick):
@@ -646,7 +842,7 @@ def campaign_status_cmd(directory, quick):
         click.echo(f"  removed       {rel(p)} (temporary of a writer that died)")
 
 
-@campaign.command("collect")
+@campaign.command("collect", short_help="Write the Parquet table, one row per run.")
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="[default: DIRECTORY/runs.parquet]")
 def campaign_collect(directory, output):
@@ -663,7 +859,7 @@ def campaign_collect(directory, output):
     click.echo(f"wrote {got.path} ({got.rows} rows, {len(got.skipped)} files skipped)")
 
 
-@campaign.command("migrate")
+@campaign.command("migrate", short_help="Rename runs to the current run ids.")
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("--dry-run", is_flag=True, help="Say what would be renamed; change nothing.")
 def campaign_migrate(directory, dry_run):
@@ -678,7 +874,7 @@ def campaign_migrate(directory, dry_run):
                f"{out['table_rows']} table rows re-labelled, {out['unknown']} files not in the spec left as they are")
 
 
-@main.command()
+@main.command(short_help="Write a campaign's figures, fits and index.html.")
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("-o", "--output", type=click.Path(file_okay=False), default=None, help="[default: DIRECTORY/report]")
 @click.option("--format", "formats", type=click.Choice(["png", "pdf", "svg"]), multiple=True,
@@ -704,6 +900,10 @@ def report(directory, output, formats, n_bootstrap, seed, no_run_pictures, stres
     for title, reason in rep.skipped.items():
         click.echo(f"  not drawn: {title}: {reason}")
     click.echo(f"wrote {rep.index}")
+
+
+# the listing of `netfrac campaign --help` (set here, away from the command's own definition)
+campaign_run.short_help = "Run a campaign's unfinished runs (resumable)."
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -22,37 +22,57 @@ _MESSAGES = {
 class FireOptions:
     """Options of the FIRE minimizer (Bitzek et al., PRL 97, 170201, 2006).
 
-    ``f_rms`` is the force tolerance F_RMS: a state is relaxed when both the
-    RMS force per node and the largest force on any node are below it (the
-    paper's criterion; the maximum criterion implies the RMS one).
-    ``max_force_criterion=False`` drops the maximum criterion (RMS only, as
-    LAMMPS-style force-norm tolerances do; for comparisons, not the default).
-    ``variant`` 1 is FIRE (Bitzek et al. 2006), 2 is FIRE 2.0 (Guenole et
-    al., Comput. Mater. Sci. 175, 109584, 2020: mixing after the velocity
-    update, a half step back on P <= 0, no time-step decrease in the first
-    ``n_min`` steps, dt >= ``dt_min``).
-    The FIRE constants are the standard ones (N_min 5, f_inc 1.1, f_dec 0.5,
-    alpha_start 0.1, f_alpha 0.99) with dt_max = 10 dt0.  The time step must
-    stay below the symplectic stability limit 2 / sqrt(lambda_max) of the
-    Hessian: for unit springs and masses lambda_max is about 6 (limit about
-    0.82), and dt_max near 1 costs about ten times more iterations near the
-    isostatic point; the default dt_max = 0.4 is a measured sweet spot
-    (see benchmarks/).  :func:`stable_dt_max` derives dt_max from the
-    network's largest Hessian eigenvalue; ``netfrac run --dt-max auto`` uses it.
+    Each field is described by its ``metadata["help"]``
+    (``dataclasses.fields(FireOptions)``): the one text that ``netfrac run
+    --help`` prints for its option (``--NAME`` with dashes), and what a
+    campaign's ``[fire]`` key of the same name means.
+
+    A state is relaxed when both the RMS force per node and the largest
+    force on any node are below ``f_rms`` (the paper's criterion; the
+    maximum criterion implies the RMS one).  The FIRE constants are the
+    standard ones (N_min 5, f_inc 1.1, f_dec 0.5, alpha_start 0.1, f_alpha
+    0.99) with dt_max = 10 dt0.  The time step must stay below the
+    symplectic stability limit 2 / sqrt(lambda_max) of the Hessian: for unit
+    springs and masses lambda_max is about 6 (limit about 0.82), and dt_max
+    near 1 costs about ten times more iterations near the isostatic point;
+    the default dt_max = 0.4 is a measured sweet spot (see benchmarks/).
+    :func:`stable_dt_max` derives dt_max from the network's largest Hessian
+    eigenvalue; :func:`fire_options_for` (``netfrac run --dt-max auto``)
+    uses it.
     """
 
-    f_rms: float = 1e-5
-    max_force_criterion: bool = True
-    variant: int = 1
-    dt0: float = 0.04
-    dt_max: float = 0.4
-    n_min: int = 5
-    f_inc: float = 1.1
-    f_dec: float = 0.5
-    alpha_start: float = 0.1
-    f_alpha: float = 0.99
-    max_iter: int = 200_000
-    dt_min: float = 0.0
+    f_rms: float = field(default=1e-5, metadata={"help": (
+        "Force tolerance F_RMS: a state is relaxed when the RMS force per node and (with "
+        "max_force_criterion) the largest node force are below it.")})
+    max_force_criterion: bool = field(default=True, metadata={"help": (
+        "Require the largest node force below F_RMS too (the paper's criterion); off: the RMS force "
+        "only, as LAMMPS-style force-norm tolerances do (for comparisons).")})
+    variant: int = field(default=1, metadata={"choices": (1, 2), "help": (
+        "1: FIRE (Bitzek et al. 2006); 2: FIRE 2.0 (Guenole et al. 2020: mixing after the velocity "
+        "update, a half step back on P <= 0, no time-step decrease in the first n_min steps, "
+        "dt >= dt_min).")})
+    dt0: float = field(default=0.04, metadata={"help": (
+        "Time step at the start of each relaxation (at most dt_max).")})
+    dt_max: float = field(default=0.4, metadata={"help": (
+        "Largest time step; keep it below the stability limit 2/sqrt(lambda_max) of the Hessian "
+        "(about 0.82 for unit springs).  fire_options_for (netfrac run) also takes 'auto': half that "
+        "limit from the network's largest Hessian eigenvalue, dt0 = dt_max / 10.")})
+    n_min: int = field(default=5, metadata={"help": (
+        "N_min: steps with power P = F.v > 0 before the time step grows and alpha shrinks.")})
+    f_inc: float = field(default=1.1, metadata={"help": (
+        "Factor (> 1) by which the time step grows, up to dt_max, on each step with P > 0 after n_min.")})
+    f_dec: float = field(default=0.5, metadata={"help": (
+        "Factor (in (0, 1)) by which the time step shrinks when P <= 0 (velocities are then zeroed).")})
+    alpha_start: float = field(default=0.1, metadata={"help": (
+        "Mixing parameter alpha (in (0, 1)) at the start and after each P <= 0: how far the velocity "
+        "is turned toward the force.")})
+    f_alpha: float = field(default=0.99, metadata={"help": (
+        "Factor (in (0, 1]) by which alpha shrinks on each step with P > 0 after n_min.")})
+    max_iter: int = field(default=200_000, metadata={"help": (
+        "Iteration cap per relaxation; a relaxation that reaches it ends the run with status "
+        "'failed'.")})
+    dt_min: float = field(default=0.0, metadata={"help": (
+        "Smallest time step after a decrease (FIRE 2.0 only; 0: no floor).")})
 
     def __post_init__(self):
         positive = {"f_rms": self.f_rms, "dt0": self.dt0, "dt_max": self.dt_max}
@@ -125,6 +145,37 @@ def stable_dt_max(positions, box, network, intact, *, safety: float = 0.5) -> fl
     flat between 0.3 and 0.5 and grow tenfold near 0.8 to 1)."""
     lam = largest_hessian_eigenvalue(positions, box, network, intact, iterations=100)
     return safety * 2.0 / np.sqrt(max(lam, 1e-12))
+
+
+def fire_options_for(network=None, **kw) -> FireOptions:
+    """``FireOptions(**kw)`` for ``network``, with two rules for the time steps:
+
+    - ``dt_max="auto"``: :func:`stable_dt_max` of ``network`` at rest (every
+      bond intact), half the stability limit; ``dt0``, unless given, is then
+      dt_max / 10 (the ratio of the defaults).
+    - a number ``dt_max`` without ``dt0``: dt0 is the default dt0, lowered to
+      dt_max if that is smaller (so that ``dt_max`` alone is always valid).
+
+    ``network`` is needed for "auto" only.  This is what ``netfrac run``
+    builds its FIRE options with; a field not in ``kw`` keeps its default.
+    """
+    kw = dict(kw)
+    dt_max = kw.get("dt_max")
+    if isinstance(dt_max, str):
+        if dt_max.strip().lower() != "auto":
+            raise ParameterError("dt-max", f"must be a number or 'auto' (got {dt_max!r})")
+        if network is None:
+            raise ParameterError("dt-max", "'auto' needs the network (its largest Hessian eigenvalue)")
+        dt = float(stable_dt_max(network.positions, network.box, network, np.ones(network.N_in, bool)))
+        kw["dt_max"] = dt
+        kw.setdefault("dt0", dt / 10)
+    elif dt_max is not None and "dt0" not in kw:
+        default_dt0 = FireOptions.__dataclass_fields__["dt0"].default
+        try:
+            kw["dt0"] = min(default_dt0, float(dt_max))
+        except (TypeError, ValueError):
+            pass  # FireOptions names the bad dt_max
+    return FireOptions(**kw)
 
 
 class Workspace:

@@ -31,6 +31,28 @@ OBSERVABLE_NAMES = (
     "hidden_length",
 )
 
+#: Each observable's symbol (plain Unicode, for text; the figures' mathtext
+#: forms are in :mod:`netfrac.analysis.labels`) and its meaning in one line
+#: (docs/model.md §6), as ``netfrac show`` prints them.
+OBSERVABLE_INFO = {
+    "sigma_c": ("σ_c", "network strength: largest stress of any relaxed state"),
+    "eps_p": ("ε_p", "strain at the peak (the state of σ_c)"),
+    "N_p": ("N_p", "bonds broken up to the peak"),
+    "eps_R": ("ε_R", "rigidity strain: first strain with σ > 1e-4"),
+    "delta_sigma_max": ("Δσ_max", "largest stress drop over one falling stretch of the curve"),
+    "eps_dsmax": ("ε_Δσmax", "strain where the largest stress drop ends"),
+    "delta_eps_duct": ("Δε_duct", "ductile interval: ε_Δσmax - ε_p"),
+    "N_in": ("N_in", "bonds intact at rest (after dilution)"),
+    "N_f": ("N_f", "bonds broken at failure"),
+    "n_f": ("n_f", "damage: N_f / N_in"),
+    "eps_f": ("ε_f", "failure strain: no cluster of intact bonds spans any more"),
+    "W_f": ("W_f", "work of extension: integral of σ dε up to failure"),
+    "hidden_length": ("(ε_p-ε_R)/<λ>", "hidden length: strain from rigidity to the peak over the mean threshold"),
+}
+
+#: Observables that count bonds: integers (None or nan where undefined).
+INTEGER_OBSERVABLES = ("N_p", "N_in", "N_f")
+
 #: Observables that are a stress or a stress times a strain: they scale with
 #: the stress convention (:mod:`netfrac.mechanics.conventions`); all are
 #: stored in the paper's convention.

@@ -36,59 +36,53 @@ PREDICTORS = ("secant", "affine")
 class ProtocolOptions:
     """Options of the quasi-static protocol (SPEC §5).
 
-    strain_step:      base strain increment d_eps (paper: 1e-3).
-    min_strain_step:  smallest refined increment d_eps_min (paper: 1e-5).
-    refine:           undo-and-refine rule on; ``False`` gives the paper's
-                      fixed-step protocol (Fig. S4a).
-    onset:            how a refined step is chosen (:mod:`netfrac.protocol.onset`):
-                      "bracket" (interpolate the top ratio inside the bracket
-                      of accepted and rejected strains) or "decade" (divide
-                      by 10, SPEC §5 literally).  Both locate every onset to
-                      within d_eps_min.
-    max_overshoot:    a strain step that puts exactly one bond over threshold
-                      is still refined while its ratio exceeds
-                      1 + max_overshoot.  The default 0 locates the onset of
-                      every avalanche to within d_eps_min, approached from
-                      below; ``inf`` refines only when two or more bonds
-                      cross at once.
-    max_strain:       stop (status "stopped") once eps reaches this.
-    max_breaks:       stop after this many broken bonds (``None``: no limit).
-    predictor:        start of each strain-step relaxation.  "affine": the
-                      affine map of the last relaxed state (SPEC §5.1).
-                      "secant": the affine map plus the non-affine
-                      displacement of the last relaxation at this
-                      configuration (accepted step or rejected try), scaled
-                      linearly to the new step; reset by every break.  Both
-                      relax to the same F_RMS; the start only changes how many
-                      iterations that takes.
-    loading:          "uniaxial" (along y) or "shear" (simple shear, sigma_xy);
-                      the network's boundary picks the variant (SPEC §3).
-    active_radius:    0 (default): relax the whole network after every break.
-                      R > 0: relax a region of R bond hops around the broken
-                      bond first, grown where a global force check fails
-                      (:mod:`netfrac.minimize.active`, which defines the
-                      acceptance criterion); strain steps and the relaxation
-                      after the break that splits the network stay global.
-    active_far_force: the region's acceptance bound on any node force, in
-                      units of F_RMS (the RMS criterion stays F_RMS).
-    active_max_fraction: a region beyond this fraction of the nodes is
-                      replaced by a global relaxation.
-    fire:             minimizer options, F_RMS included.
+    Each field is described by its ``metadata["help"]``
+    (``dataclasses.fields(ProtocolOptions)``; string fields with a fixed set
+    of values also list them in ``metadata["choices"]``): the one text that
+    ``netfrac run --help`` prints for its option (``--NAME`` with dashes),
+    and what a campaign's ``[protocol]`` key of the same name means
+    (``loading`` is a ``[grid]`` key there).  ``fire`` holds the minimizer's
+    options (:class:`~netfrac.minimize.FireOptions`), F_RMS included.
+
+    The onset locators are in :mod:`netfrac.protocol.onset`; the active
+    region's acceptance criterion is defined in :mod:`netfrac.minimize.active`.
     """
 
-    strain_step: float = 1e-3
-    min_strain_step: float = 1e-5
-    refine: bool = True
-    onset: str = "bracket"
-    max_overshoot: float = 0.0
-    max_strain: float = 10.0
-    max_breaks: int | None = None
-    predictor: str = "secant"
-    loading: str = "uniaxial"
-    active_radius: int = 0
-    active_far_force: float = 10.0
-    active_max_fraction: float = 0.25
-    fire: FireOptions = field(default_factory=FireOptions)
+    strain_step: float = field(default=1e-3, metadata={"help": "Base strain increment d_eps (paper: 1e-3)."})
+    min_strain_step: float = field(default=1e-5, metadata={"help": (
+        "Smallest refined strain increment d_eps_min (paper: 1e-5).")})
+    refine: bool = field(default=True, metadata={"help": (
+        "Undo a strain step that breaks bonds and retry it smaller (the undo-and-refine rule); off: the "
+        "paper's fixed-step protocol (Fig. S4a).")})
+    onset: str = field(default="bracket", metadata={"choices": ONSETS, "help": (
+        "How a refined step is chosen: 'bracket' interpolates the top bond's ratio inside the bracket of "
+        "accepted and rejected strains; 'decade' divides the step by 10 (docs/model.md §5 as written).  Both locate "
+        "every onset to within d_eps_min.")})
+    max_overshoot: float = field(default=0.0, metadata={"help": (
+        "A step that puts exactly one bond over threshold is still refined while its ratio exceeds "
+        "1 + this; 0 locates every avalanche's onset to within d_eps_min from below, inf refines only "
+        "when two or more bonds cross at once.")})
+    max_strain: float = field(default=10.0, metadata={"help": "Stop (status 'stopped') once the strain reaches this."})
+    max_breaks: int | None = field(default=None, metadata={"help": (
+        "Stop (status 'stopped') after this many broken bonds (none: no limit).")})
+    predictor: str = field(default="secant", metadata={"choices": PREDICTORS, "help": (
+        "Start of each strain-step relaxation: 'affine' maps the last relaxed state affinely; 'secant' adds "
+        "the last non-affine displacement, scaled to the new step (reset by every break).  Both relax to "
+        "the same F_RMS; only the iteration count differs.")})
+    loading: str = field(default="uniaxial", metadata={"choices": LOADINGS, "help": (
+        "'uniaxial' (along y) or 'shear' (simple shear of the periodic box, stress sigma_xy); the "
+        "network's boundary picks the variant (docs/model.md §3).")})
+    active_radius: int = field(default=0, metadata={"help": (
+        "After a break, relax only a region of this many bond hops around it first, grown where a global "
+        "force check fails; strain steps and the relaxation after the break that splits the network stay "
+        "global (0: relax the whole network).")})
+    active_far_force: float = field(default=10.0, metadata={"help": (
+        "Active region: the acceptance bound on any node force outside the region, in units of F_RMS "
+        "(the RMS criterion stays F_RMS).")})
+    active_max_fraction: float = field(default=0.25, metadata={"help": (
+        "Active region: a region grown beyond this fraction of the nodes is replaced by a global "
+        "relaxation.")})
+    fire: FireOptions = field(default_factory=FireOptions, metadata={"help": "Minimizer options, F_RMS included."})
 
     def __post_init__(self):
         if not (math.isfinite(self.strain_step) and self.strain_step > 0):
