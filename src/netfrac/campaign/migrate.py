@@ -85,7 +85,7 @@ def _relabel_table(path: Path, old_to_task: dict, current: set, dry_run: bool) -
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .table import _cell
+    from .table import option_cells
 
     rows = pq.read_table(path).to_pylist()
     n = 0
@@ -96,12 +96,7 @@ def _relabel_table(path: Path, old_to_task: dict, current: set, dry_run: bool) -
         n += 1
         row["id"] = task.id
         row["protocol_id"] = protocol_id(task.options)
-        opts = task.options.to_dict()
-        for k, v in opts.items():
-            if k != "fire":
-                row[f"protocol.{k}"] = _cell(v)
-        for k, v in opts["fire"].items():
-            row[f"fire.{k}"] = _cell(v)
+        row.update(option_cells(task.options.to_dict()))
     if n and not dry_run:
         # rows the spec does not plan keep what they had; missing cells become null
         names = []

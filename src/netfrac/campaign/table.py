@@ -52,12 +52,7 @@ def _flat_row(summary: dict) -> dict:
         "status": summary["status"], "reason": summary["reason"],
         "stress_convention": "paper",
     }
-    ints = _integer_option_columns()
-    for k, v in prot.items():
-        if k != "fire":
-            row[f"protocol.{k}"] = _cell(v, f"protocol.{k}" in ints)
-    for k, v in prot["fire"].items():
-        row[f"fire.{k}"] = _cell(v, f"fire.{k}" in ints)
+    row.update(option_cells(prot))
     for k, v in summary["observables"].items():
         if k in INTEGER_OBSERVABLES:
             row[k] = _int(v)
@@ -118,6 +113,19 @@ def _integer_option_columns() -> frozenset:
             if int in kinds:
                 out.add(f"{prefix}.{f.name}")
     return frozenset(out)
+
+
+def option_cells(prot: dict) -> dict:
+    """The ``protocol.NAME`` and ``fire.NAME`` cells of one row, from the
+    protocol options as a run file stores them (the one place that types them)."""
+    ints = _integer_option_columns()
+    out = {}
+    for k, v in prot.items():
+        if k != "fire":
+            out[f"protocol.{k}"] = _cell(v, f"protocol.{k}" in ints)
+    for k, v in prot["fire"].items():
+        out[f"fire.{k}"] = _cell(v, f"fire.{k}" in ints)
+    return out
 
 
 def _cell(v, integer: bool = False):
