@@ -202,3 +202,41 @@ def test_cli_exports_every_state_in_both_formats(tmp_path, result):
     res = runner.invoke(main, ["export", str(run), "--format", "gsd"])
     assert res.exit_code == 0 and (tmp_path / "r_initial.gsd").is_file()
     assert math.isfinite(read_gsd(tmp_path / "r_initial.gsd")[0]["log"]["stress"][0])
+
+
+def test_cli_lammps_export_carries_the_rest_lengths(tmp_path, result):
+    """Catches: ``netfrac export --format lammps-data`` writing a strained
+    state without its rest lengths (the file then declares the state at
+    rest and LAMMPS reads an energy of 0)."""
+    from click.testing import CliRunner
+
+    from netfrac.cli.main import main
+    from netfrac.io import read_lammps_data, write_run
+
+    run = tmp_path / "r.h5"
+    write_run(run, result)
+    for state in ("peak", "final"):
+        out = tmp_path / f"{state}.data"
+        res = CliRunner().invoke(main, ["export", str(run), "--state", state, "-o", str(out)])
+        assert res.exit_code == 0, res.output
+        st = network_state(result, state)
+        back = read_lammps_data(out, rest_length="bond-coeffs")
+        np.testing.assert_array_equal(np.sort(back.rest_length), np.sort(result.network.rest_length[st.intact]))
+        assert not np.allclose(back.rest_length, read_lammps_data(out).rest_length)
+
+
+def test_cli_plot_movie(tmp_path, result):
+    """Catches: ``netfrac plot --movie`` not writing the movie (or writing
+    one frame): the GIF has more than one frame."""
+    from click.testing import CliRunner
+    from PIL import Image
+
+    from netfrac.cli.main import main
+    from netfrac.io import write_run
+
+    run = tmp_path / "r.h5"
+    write_run(run, result)
+    res = CliRunner().invoke(main, ["plot", str(run), "--movie", "--frames", "5"])
+    assert res.exit_code == 0, res.output
+    with Image.open(tmp_path / "r_movie.gif") as im:
+        assert 2 <= im.n_frames <= 5

@@ -654,7 +654,8 @@ def _conventions():
 @main.command(short_help="Write a network state as LAMMPS data or GSD.")
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["lammps-data", "gsd"]), default="lammps-data", show_default=True,
-              help="lammps-data: LAMMPS data file (atom_style bond); gsd: HOOMD GSD for OVITO and freud.")
+              help="lammps-data: LAMMPS data file (atom_style bond, bond_style harmonic; its header lists the "
+                   "input that loads it); gsd: HOOMD GSD for OVITO and freud.")
 @click.option("--state", type=click.Choice(["initial", "final", "peak"]), default="initial", show_default=True,
               help="peak: the relaxed state of largest stress, exactly as the run had it.")
 @click.option("--precision", type=click.Choice(["single", "double"]), default="single", show_default=True,
@@ -662,9 +663,21 @@ def _conventions():
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="[default: RUN_STATE.data or RUN_STATE.gsd]")
 def export(run_file, fmt, state, precision, output):
-    """Write a network state as a LAMMPS data file (atom_style bond; the
-    intact bonds) or as a GSD frame (every bond, typed intact or broken,
-    with per-bond strain, ratio and tension)."""
+    """Write a network state for LAMMPS or OVITO.
+
+    lammps-data: a LAMMPS data file (atom_style bond) of the intact bonds with
+    their rest lengths: Bond Coeffs for bond_style harmonic (K = 1/(2 r0), one
+    bond type per distinct rest length), and in its header the input lines
+    that load it.  LAMMPS's pe is netfrac's energy; its virial pressure is
+    minus the stress in the virial convention, -d times the stored (paper's)
+    stress.
+
+    gsd: a HOOMD GSD frame for OVITO and freud: every bond, typed intact or
+    broken, with per-bond strain, ratio, tension, break order and image.
+    OVITO draws each bond at the minimum image of the wrapped positions,
+    while netfrac follows the image it tracks (they differ only for a bond
+    longer than half the box); particles/image lets OVITO's "Unwrap
+    trajectories" give netfrac's positions."""
     from ..analysis.states import break_order, network_state
 
     result = _load(run_file)
@@ -682,6 +695,7 @@ def export(run_file, fmt, state, precision, output):
         from ..io import write_lammps_data
 
         write_lammps_data(out, box=st.box, positions=st.positions, bonds=net.bonds[st.intact],
+                          rest_length=net.rest_length[st.intact], shifts=net.shifts[st.intact],
                           title=f"netfrac {state} state of {Path(run_file).name} (strain {st.strain:.6g})")
     click.echo(f"wrote {out}")
 
@@ -693,14 +707,25 @@ def export(run_file, fmt, state, precision, output):
               help="State of the network picture.")
 @click.option("--format", "formats", type=click.Choice(["png", "pdf", "svg"]), multiple=True,
               help="Picture format (repeatable) [default: png].")
-def plot(run_file, output, state, formats):
-    """Write the stress-strain curve, the network (line width by stretch)
-    and the post-mortem map of broken bonds (coloured by break order)."""
-    from ..analysis.plots import save_run_pictures
+@click.option("--movie", is_flag=True, help="Also write RUN_movie.gif: the crack growing through the run "
+              "(one frame per avalanche, drawn on the peak positions).")
+@click.option("--frames", type=click.IntRange(min=2), default=100, show_default=True,
+              help="Largest number of movie frames.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=4.0, show_default=True,
+              help="Movie frames per second.")
+def plot(run_file, output, state, formats, movie, frames, fps):
+    """Write the stress-strain curve, the network (colour and width by
+    stretch over threshold, one scale for every state of the run), the
+    post-mortem map of broken bonds (coloured by break order) and, with
+    --movie, an animated GIF of the crack."""
+    from ..analysis.plots import save_movie, save_run_pictures
 
     result = _load(run_file)
     stem = Path(output) if output else Path(run_file).with_suffix("")
     for p in save_run_pictures(result, stem, formats=formats or ("png",), state=state, postmortem=True):
+        click.echo(f"wrote {p}")
+    if movie:
+        p = save_movie(result, stem.with_name(f"{stem.name}_movie.gif"), frames=frames, fps=fps)
         click.echo(f"wrote {p}")
 
 
