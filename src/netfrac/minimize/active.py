@@ -46,7 +46,7 @@ from .._checks import check_bond, check_state
 from ..errors import ParameterError
 from ..mechanics import energy_forces
 from . import _active, _fire
-from .fire import FireOptions, RelaxResult, Workspace, relax, _MESSAGES
+from .fire import FireOptions, FireParams, RelaxResult, Workspace, relax, _MESSAGES
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -98,7 +98,8 @@ class ActiveRegion:
         self.network = network
         self.options = options
         self.workspace = workspace
-        self.adj_start, self.adj_node, self.adj_bond = network.adjacency
+        self.adjacency = adj = network.adjacency
+        self.adj_start, self.adj_node, self.adj_bond = adj.start, adj.neighbour, adj.bond
         n = network.n_nodes
         self.in_region = np.zeros(n, np.int8)
         self.members = np.empty(n, np.int32)
@@ -137,12 +138,10 @@ class ActiveRegion:
         # FIRE's RMS runs over all n_nodes; scale so that it is the RMS over
         # the n_active relaxed nodes (the max test only gets stricter)
         f_tol = fire.f_rms * math.sqrt(n_active / n_nodes)
+        params = FireParams.from_options(fire)._replace(f_tol=float(f_tol))
         status, it, _, _, _ = _fire.fire_relax(
             sub, box, bonds, net.shifts[ids], net.rest_length[ids], self.workspace.inv_rest[ids],
-            np.ones(n_bonds, bool), frozen, np.zeros_like(sub), np.zeros_like(sub),
-            float(f_tol), bool(fire.max_force_criterion), int(fire.variant), float(fire.dt0), float(fire.dt_max),
-            float(fire.dt_min), int(fire.n_min), float(fire.f_inc), float(fire.f_dec), float(fire.alpha_start),
-            float(fire.f_alpha), int(fire.max_iter),
+            np.ones(n_bonds, bool), frozen, np.zeros_like(sub), np.zeros_like(sub), *params.kernel_args(),
         )
         self.stats.bond_iterations += float(n_bonds) * it
         if status == _fire.CONVERGED:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -94,6 +95,55 @@ class FireOptions:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+class FireParams(NamedTuple):
+    """The FIRE kernel's scalar parameters, typed and in the kernel's order
+    (:func:`netfrac.minimize._fire.fire_relax` after its arrays).
+
+    Built once from :class:`FireOptions` (:meth:`from_options`); every
+    engine takes its scalars from here, so the kernel's argument list is
+    spelled in one place.  ``f_tol`` is the force tolerance the kernel
+    tests (F_RMS, or a region's rescaled one: ``params._replace(f_tol=...)``).
+    """
+
+    f_tol: float
+    use_max: bool
+    variant: int
+    dt0: float
+    dt_max: float
+    dt_min: float
+    n_min: int
+    f_inc: float
+    f_dec: float
+    alpha_start: float
+    f_alpha: float
+    max_iter: int
+
+    @classmethod
+    def from_options(cls, o: FireOptions) -> "FireParams":
+        return cls(
+            float(o.f_rms), bool(o.max_force_criterion), int(o.variant), float(o.dt0), float(o.dt_max),
+            float(o.dt_min), int(o.n_min), float(o.f_inc), float(o.f_dec), float(o.alpha_start),
+            float(o.f_alpha), int(o.max_iter),
+        )
+
+    def kernel_args(self) -> tuple:
+        """The scalars as :func:`~netfrac.minimize._fire.fire_relax` takes them (after its arrays)."""
+        return tuple(self)
+
+
+def result_of(status, it, e, rms, fmax) -> "RelaxResult":
+    """The :class:`RelaxResult` of a FIRE kernel's return values."""
+    return RelaxResult(
+        converged=int(status) == _fire.CONVERGED,
+        status=int(status),
+        message=_MESSAGES[int(status)],
+        iterations=int(it),
+        energy=float(e),
+        rms_force=float(rms),
+        max_force=float(fmax),
+    )
 
 
 @dataclass(frozen=True)
@@ -205,8 +255,12 @@ class Workspace:
         self.inv_rest = 1.0 / network.rest_length
 
 
-def relax(positions, box, network, intact, options: FireOptions = FireOptions(), workspace: Workspace | None = None) -> RelaxResult:
+def relax(positions, box, network, intact, options: FireOptions | FireParams = FireOptions(),
+          workspace: Workspace | None = None) -> RelaxResult:
     """Minimize the energy with FIRE; ``positions`` are updated in place.
+
+    ``options``: :class:`FireOptions`, or the :class:`FireParams` built from
+    them once (a loop of relaxations need not rebuild them).
 
     Each call starts from rest (zero velocities, dt = dt0, alpha = alpha_start).
     ``workspace`` (optional; it carries the frozen coordinates) must have been
@@ -221,23 +275,12 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
             "workspace: built for another Network object; build Workspace(network, frozen_dofs) "
             "for the network being relaxed (its frozen coordinates would be lost)"
         )
-    o = options
-    status, it, e, rms, fmax = _fire.fire_relax(
+    params = options if isinstance(options, FireParams) else FireParams.from_options(options)
+    out = _fire.fire_relax(
         positions, box, network.bonds, network.shifts, network.rest_length, workspace.inv_rest, intact,
-        workspace.frozen_dofs, workspace.velocities, workspace.forces,
-        float(o.f_rms), bool(o.max_force_criterion), int(o.variant), float(o.dt0), float(o.dt_max),
-        float(o.dt_min), int(o.n_min), float(o.f_inc),
-        float(o.f_dec), float(o.alpha_start), float(o.f_alpha), int(o.max_iter),
+        workspace.frozen_dofs, workspace.velocities, workspace.forces, *params.kernel_args(),
     )
-    return RelaxResult(
-        converged=status == _fire.CONVERGED,
-        status=int(status),
-        message=_MESSAGES[int(status)],
-        iterations=int(it),
-        energy=float(e),
-        rms_force=float(rms),
-        max_force=float(fmax),
-    )
+    return result_of(*out)
 
 
 def polish(positions, box, network, intact, *, f_tol: float = 1e-10, frozen_dofs=None) -> RelaxResult:

@@ -4,8 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
+
+
+class Adjacency(NamedTuple):
+    """Both-way node-bond adjacency in CSR form (:attr:`Network.adjacency`).
+
+    Node u's entries are ``start[u]:start[u + 1]`` (``start`` int64, length
+    N + 1); each entry is a ``neighbour`` (int32) and the ``bond`` (int32)
+    joining u to it.  Every bond appears once from each end.  A tuple, so
+    ``start, neighbour, bond = network.adjacency`` keeps working.
+    """
+
+    start: np.ndarray
+    neighbour: np.ndarray
+    bond: np.ndarray
 
 
 #: Boundary conditions (docs/model.md §3).  "periodic": periodic in every direction;
@@ -127,10 +142,11 @@ class Network:
         return np.searchsorted(self.bonds[:, 0], np.arange(self.n_nodes + 1)).astype(np.int64)
 
     @cached_property
-    def adjacency(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Both-way bond adjacency in CSR form, ``(start, neighbour, bond)``:
-        node u's entries are ``start[u]:start[u + 1]``, each a neighbour and
-        the bond joining them (every bond appears once from each end)."""
+    def adjacency(self) -> "Adjacency":
+        """Both-way bond adjacency in CSR form, an :class:`Adjacency`
+        ``(start, neighbour, bond)``: node u's entries are
+        ``start[u]:start[u + 1]``, each a neighbour and the bond joining them
+        (every bond appears once from each end)."""
         m = self.N_in
         i = self.bonds[:, 0].astype(np.int64)
         j = self.bonds[:, 1].astype(np.int64)
@@ -140,7 +156,7 @@ class Network:
         bond = np.concatenate([np.arange(m), np.arange(m)])[order].astype(np.int32)
         start = np.zeros(self.n_nodes + 1, np.int64)
         np.cumsum(np.bincount(ends, minlength=self.n_nodes), out=start[1:])
-        return start, neighbour, bond
+        return Adjacency(start, neighbour, bond)
 
     @cached_property
     def walls(self) -> tuple[np.ndarray, np.ndarray]:

@@ -46,6 +46,6 @@ class LocalRejoin:
         self.queue = np.empty(n, np.int32)
 
     def __call__(self, intact: np.ndarray, bond: int) -> bool:
-        start, neighbour, bonds_of = self.adjacency
-        return bool(rejoined(start, neighbour, bonds_of, self.network.bonds, self.network.shifts, intact,
+        adj = self.adjacency
+        return bool(rejoined(adj.start, adj.neighbour, adj.bond, self.network.bonds, self.network.shifts, intact,
                              int(bond), int(self.depth), self.hop, self.image, self.queue))
