@@ -323,8 +323,9 @@ def _write_lock(directory, **fields):
 def test_stale_and_live_claims(tmp_path):
     """Live on this host, fresh on another host, and a lock being written are
     held; a dead process, an old heartbeat (any host) and an old unreadable
-    lock are stale and taken over.  Catches: judging another host's claim by
-    a process id on this one (it does not exist here: taken over at once)."""
+    lock are stale and taken over (and removed by a starting runner's
+    clean-up, which keeps live ones).  Catches: judging another host's claim
+    by a process id on this one (it does not exist here: taken over at once)."""
     dead = _dead_pid()  # no such process here; on another host it may well be alive
     cases = [
         ({}, False),
@@ -343,6 +344,12 @@ def test_stale_and_live_claims(tmp_path):
             assert json.loads(claims.lock_path(d, "r").read_text())["pid"] == os.getpid()
             got.release()
             assert claims.claim_state(d, "r") == "free"
+    d = tmp_path / "leftovers"  # what a runner removes as it starts
+    _write_lock(d, pid=dead)
+    live = claims.lock_path(d, "s")
+    live.write_text(claims.lock_path(d, "r").read_text().replace(str(dead), str(os.getpid())))
+    assert claims.clean_leftovers(d) == 1
+    assert not claims.lock_path(d, "r").exists() and live.exists()
     d = tmp_path / "torn"
     lock = _write_lock(d)
     lock.write_bytes(b"")  # its creator is writing it
@@ -525,6 +532,36 @@ def test_a_run_that_never_reaches_a_safe_point_is_cut(tmp_path, monkeypatch):
     assert st.stopped and st.session["cut"] == 2
     workers = [e["worker"] for e in events(spec.output, "cut")]
     assert len(workers) == 2 and running(workers) == []
+    assert not list((spec.output / "claims").glob("*.lock"))
+
+
+def test_a_second_signal_cuts_a_stuck_run_in_process(tmp_path, monkeypatch):
+    """``-j 0`` and a run stuck between records: the first SIGINT asks it to
+    stop, the second cuts it where it is: exit 130, "1 cut", no failure
+    recorded, its claim released.  Catches: a second signal that only
+    repeats the request (the runner waits on the stuck run for ever)."""
+    spec = spec_in(tmp_path, spec_text(size=8, conf=1))
+    monkeypatch.setattr(netfrac.simulation, "simulate", lambda *a, **kw: time.sleep(600))
+    sent = []
+
+    def alarm(signum, frame):
+        if len(sent) < 2:
+            sent.append(time.monotonic())
+            os.kill(os.getpid(), signal.SIGINT)
+            signal.setitimer(signal.ITIMER_REAL, 0.5 if len(sent) < 2 else 10)
+        else:  # the hang guard
+            raise TimeoutError("the second signal did not cut the run")
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, 1.0)
+    try:
+        res = CliRunner().invoke(main, ["campaign", "run", str(tmp_path / "c.toml"), "-j", "0", "-q"])
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert res.exit_code == 130, res.output
+    assert "1 cut" in res.output
+    assert not list((spec.output / "failures").glob("*.json"))
     assert not list((spec.output / "claims").glob("*.lock"))
 
 

@@ -320,17 +320,27 @@ def release_dead(directory, run_id: str, pid: int) -> bool:
     return _remove_if(path, held_by_pid)
 
 
-def clean_leftovers(directory, older_than: float = 3600.0) -> int:
-    """Delete the claims folder's leftovers of killed processes: renamed-aside
-    and heartbeat temporaries and runners' stop files older than
-    ``older_than`` seconds.  Locks are left alone (they are taken over when
-    stale).  Returns how many files were deleted."""
+def clean_leftovers(directory, older_than: float = 3600.0, stale_after: float = STALE_SECONDS) -> int:
+    """Delete the claims folder's leftovers of killed processes: stale locks
+    (removed atomically, as a takeover would; a live holder's are kept), and
+    renamed-aside and heartbeat temporaries and runners' stop files older
+    than ``older_than`` seconds.  Returns how many files were deleted."""
     d = claims_dir(directory)
     if not d.is_dir():
         return 0
     now = time.time()
     n = 0
     for p in d.iterdir():
+        if p.name.endswith(".lock") and not p.name.startswith("."):
+            got = _read(p)
+            if got is None:
+                continue
+            raw, mtime = got
+            old = _parse(raw, mtime)
+            if old.stale(now, stale_after) and _remove_if(p, lambda now_raw: now_raw == raw):
+                log_event(directory, "stale-claim-removed", p.name[: -len(".lock")], previous=old.describe())
+                n += 1
+            continue
         if not (p.name.startswith(".") or p.name.startswith("stop-")):
             continue
         try:

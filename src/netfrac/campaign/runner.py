@@ -261,6 +261,9 @@ class StopRequest:
     def __init__(self):
         self.count = 0
         self.signum = None
+        # set by the in-process driver while a run goes in this thread: a
+        # forced stop must then interrupt the run itself (see stop_on_signals)
+        self.cut_in_place = False
 
     def request(self, signum=None) -> None:
         if self.count == 0:
@@ -280,6 +283,12 @@ class StopRequest:
         return self.requested
 
 
+class CutRun(BaseException):
+    """Raised by a second stop signal in a run going in the signalled process
+    itself (``workers=0``), to end it where it is.  A BaseException, so that
+    no ``except Exception`` records it as the run's failure."""
+
+
 @contextlib.contextmanager
 def stop_on_signals(stop: StopRequest, signums=(signal.SIGINT, signal.SIGTERM)):
     """Make SIGINT and SIGTERM request ``stop`` (instead of raising or
@@ -290,6 +299,8 @@ def stop_on_signals(stop: StopRequest, signums=(signal.SIGINT, signal.SIGTERM)):
 
     def handler(signum, frame):
         stop.request(signum)
+        if stop.forced and stop.cut_in_place:  # a run of this process, stuck between records
+            raise CutRun(signum)
 
     previous = {s: signal.signal(s, handler) for s in signums}
     try:
@@ -440,7 +451,15 @@ def _drive_inline(sched: _Schedule, args, stop: StopRequest) -> None:
                 time.sleep(_POLL)
                 sched.recheck()
                 continue
-            row = execute(t, *args, failure_mtime=sched.failure_mtime(t))
+            stop.cut_in_place = True
+            try:
+                row = execute(t, *args, failure_mtime=sched.failure_mtime(t))
+            except CutRun:
+                claims.log_event(sched.directory, "cut", t.id, worker=os.getpid())
+                sched.counts["cut"] += 1
+                return
+            finally:
+                stop.cut_in_place = False
             sched.on_row(t, row, stopping=stop.requested)
     finally:
         _stop_check = previous
@@ -758,7 +777,10 @@ def run_campaign(spec: CampaignSpec, *, workers: int | None = None, scheduler: s
         if scheduler is not None:
             _drive_dask(sched, scheduler, args, stop, secrets.token_hex(6))
         elif workers == 0:
-            _drive_inline(sched, args, stop)
+            try:
+                _drive_inline(sched, args, stop)
+            except CutRun:  # the second signal came just after the run had ended
+                sched.counts["cut"] += 1
         elif todo:
             n = workers or os.cpu_count() or 1
             _drive_pool(sched, max(1, min(n, len(todo))), args, stop)
