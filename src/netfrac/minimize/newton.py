@@ -1,0 +1,240 @@
+"""Newton relaxation on the exact spring Hessian (issue 16), behind :class:`RelaxResult`.
+
+For a spring of energy E = (l - l0)^2 / (2 l0), with n = r / l, the Hessian
+with respect to the bond vector r is the d x d block
+
+    K = (1 / l0) [ n n^T + ((l - l0) / l) (I - n n^T) ]
+
+(the second term is the geometric one: tension stiffens, compression softens
+the transverse directions).  The energy Hessian gets +K on the (i, i) and
+(j, j) blocks and -K on (i, j) and (j, i).  It is assembled for all intact
+bonds at once (vectorized NumPy, COO -> CSC), with the frozen coordinates and
+the coordinates of nodes without intact bonds removed.
+
+Each step solves (H + mu I) p = F with SciPy's SuperLU (:func:`splu`), where
+the Levenberg-Marquardt shift mu = lam |F|_max regularizes what has no
+stiffness (translations, dangling parts, floppy modes held only at higher
+order): its step along a zero mode is bounded by 1 / lam, and near the
+minimum mu -> 0 keeps the convergence quadratic.  lam shrinks after a full
+step and grows after a step the line search had to shorten or when the
+shifted matrix is singular or gives no descent direction.  The step is
+globalized by a backtracking (Armijo) line search on the energy; the energy
+change is computed bond by bond from the step itself (no cancellation of two
+large totals), so the line search stays meaningful at F_RMS = 1e-10.
+
+Converged by FIRE's criterion (:class:`~netfrac.minimize.FireOptions`:
+``f_rms``, ``max_force_criterion``; RMS over all nodes, forces on frozen
+coordinates not counted).  If Newton has not converged after ``max_steps``
+steps, FIRE finishes the relaxation from where Newton stopped (counted in
+:class:`NewtonStats`), so the result always meets the same criterion as a
+FIRE relaxation.
+
+No faster sparse Cholesky is used: scikit-sparse (CHOLMOD) is published as
+a source distribution only and needs the SuiteSparse headers and libraries
+of the system; pypardiso needs the MKL wheel.  Neither is a dependency.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from .._checks import check_state
+from ..mechanics import _kernels
+from . import _fire
+from .fire import FireOptions, RelaxResult, Workspace, relax as fire_relax
+
+#: default cap on Newton steps before FIRE takes over
+MAX_STEPS = 60
+_LAM_MIN = 1e-6
+_LAM_MAX = 1e8
+
+
+@dataclass
+class NewtonStats:
+    """Counters summed over the relaxations of one :class:`NewtonWorkspace`."""
+
+    relaxations: int = 0
+    steps: int = 0
+    factorizations: int = 0
+    solves: int = 0
+    energy_evaluations: int = 0
+    fire_fallbacks: int = 0
+    fire_iterations: int = 0
+    seconds_factorizing: float = 0.0
+
+
+class NewtonWorkspace:
+    """What Newton reuses across relaxations of one network: the FIRE
+    :class:`Workspace` (frozen coordinates, used by the fallback), the COO
+    index pattern of every bond's four d x d blocks, and the counters."""
+
+    def __init__(self, network, frozen_dofs=None, workspace: Workspace | None = None):
+        self.network = network
+        self.fire = workspace if workspace is not None else Workspace(network, frozen_dofs)
+        if self.fire.network is not network:
+            raise ValueError("workspace: built for another Network object")
+        d = network.dim
+        self.n_dofs = network.n_nodes * d
+        self.frozen = np.zeros(self.n_dofs, bool)
+        self.frozen[self.fire.frozen_dofs] = True
+        bonds = network.bonds.astype(np.int64)
+        ax = np.arange(d)
+        di = bonds[:, 0, None] * d + ax  # (M, d)
+        dj = bonds[:, 1, None] * d + ax
+        # blocks (i,i), (j,j), (i,j), (j,i): rows and columns (M, 4, d, d)
+        rows_b = np.stack([di, dj, di, dj], axis=1)
+        cols_b = np.stack([di, dj, dj, di], axis=1)
+        self.rows = np.broadcast_to(rows_b[:, :, :, None], (len(bonds), 4, d, d)).reshape(len(bonds), -1)
+        self.cols = np.broadcast_to(cols_b[:, :, None, :], (len(bonds), 4, d, d)).reshape(len(bonds), -1)
+        self.sign = np.array([1.0, 1.0, -1.0, -1.0])
+        self.shifts = network.shifts.astype(np.float64)
+        self.stats = NewtonStats()
+
+
+def bond_vectors(positions, box, network, sel):
+    """r_ij = x_j + H s - x_i of the bonds ``sel`` (indices), shape (m, d)."""
+    b = network.bonds[sel]
+    return positions[b[:, 1]] + network.shifts[sel].astype(np.float64) @ box.T - positions[b[:, 0]]
+
+
+def bond_blocks(r, l0, geometric: bool = True):
+    """The d x d Hessian blocks K_b of the springs with bond vectors ``r``
+    (shape (m, d, d)); ``geometric=False`` drops the tension term (tests)."""
+    l = np.sqrt(np.einsum("bi,bi->b", r, r))
+    n = r / l[:, None]
+    nn = n[:, :, None] * n[:, None, :]
+    k = nn
+    if geometric:
+        g = ((l - l0) / l)[:, None, None]
+        k = nn + g * (np.eye(r.shape[1]) - nn)
+    return k / l0[:, None, None]
+
+
+def hessian(positions, box, network, intact, ws: NewtonWorkspace | None = None, *, geometric: bool = True):
+    """The full (N d) x (N d) energy Hessian (CSR) at ``positions``."""
+    if ws is None:
+        ws = NewtonWorkspace(network)
+    sel = np.flatnonzero(intact)
+    k = bond_blocks(bond_vectors(positions, box, network, sel), network.rest_length[sel], geometric)
+    data = (ws.sign[None, :, None, None] * k[:, None, :, :]).reshape(len(sel), -1)
+    return sp.coo_matrix((data.ravel(), (ws.rows[sel].ravel(), ws.cols[sel].ravel())),
+                         shape=(ws.n_dofs, ws.n_dofs)).tocsr()
+
+
+def _free_dofs(network, intact, ws):
+    """Coordinates Newton moves: not frozen, on a node with an intact bond."""
+    d = network.dim
+    has_bond = np.zeros(network.n_nodes, bool)
+    b = network.bonds[intact]
+    has_bond[b[:, 0]] = True
+    has_bond[b[:, 1]] = True
+    free = np.repeat(has_bond, d) & ~ws.frozen
+    return free
+
+
+def _energy_change(positions, box, network, sel, step, alpha):
+    """E(x + alpha step) - E(x), bond by bond without cancellation of totals."""
+    b = network.bonds[sel]
+    r = bond_vectors(positions, box, network, sel)
+    dr = alpha * (step[b[:, 1]] - step[b[:, 0]])
+    l = np.sqrt(np.einsum("bi,bi->b", r, r))
+    r2 = r + dr
+    l2 = np.sqrt(np.einsum("bi,bi->b", r2, r2))
+    dl = np.einsum("bi,bi->b", dr, 2 * r + dr) / (l + l2)
+    l0 = network.rest_length[sel]
+    return float(np.sum(dl * (l + l2 - 2 * l0) / (2 * l0)))
+
+
+def _measure(positions, box, network, intact, ws, forces):
+    e = _kernels.energy_forces(positions, box, network.bonds, network.shifts, network.rest_length, intact, forces)
+    f = forces.reshape(-1)
+    f[ws.fire.frozen_dofs] = 0.0
+    node2 = np.einsum("ij,ij->i", forces, forces)
+    n = max(network.n_nodes, 1)
+    return float(e), float(np.sqrt(node2.sum() / n)), float(np.sqrt(node2.max(initial=0.0)))
+
+
+def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
+          workspace: NewtonWorkspace | None = None, *, max_steps: int = MAX_STEPS,
+          geometric: bool = True) -> RelaxResult:
+    """Minimize the energy with damped, shifted Newton steps; ``positions``
+    are updated in place.  Same contract and result type as
+    :func:`netfrac.minimize.fire.relax`; ``result.iterations`` counts Newton
+    steps (one factorization each) plus the iterations of a FIRE fallback.
+    ``geometric=False`` drops the Hessian's tension term (for tests)."""
+    check_state(positions, box, network, intact)
+    ws = workspace if workspace is not None else NewtonWorkspace(network)
+    if ws.network is not network:
+        raise ValueError("workspace: built for another Network object")
+    st = ws.stats
+    st.relaxations += 1
+    tol = float(options.f_rms)
+    use_max = bool(options.max_force_criterion)
+    forces = ws.fire.forces
+    sel = np.flatnonzero(intact)
+    free = _free_dofs(network, intact, ws)
+    index = np.full(ws.n_dofs, -1, np.int64)
+    index[free] = np.arange(int(free.sum()))
+    n_free = int(free.sum())
+    x = positions.reshape(-1)
+    e, rms, fmax = _measure(positions, box, network, intact, ws, forces)
+    lam = 1.0
+    steps = 0
+    while True:
+        if not (np.isfinite(e) and np.isfinite(rms)):
+            return RelaxResult(False, _fire.NOT_FINITE, "forces became non-finite", steps, e, rms, fmax)
+        if rms <= tol and (fmax <= tol or not use_max):
+            return RelaxResult(True, _fire.CONVERGED, "converged", steps, e, rms, fmax)
+        if steps >= max_steps or lam > _LAM_MAX:
+            break
+        steps += 1
+        st.steps += 1
+        g = forces.reshape(-1)[free]
+        h = hessian(positions, box, network, intact, ws, geometric=geometric)
+        h = h[free][:, free].tocsc() if n_free < ws.n_dofs else h.tocsc()
+        mu = lam * max(fmax, 1e-14)
+        t0 = time.perf_counter()
+        try:
+            lu = splu(h + mu * sp.identity(n_free, format="csc"), permc_spec="MMD_AT_PLUS_A",
+                      diag_pivot_thresh=0.1, options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular
+            st.seconds_factorizing += time.perf_counter() - t0
+            lam *= 16
+            continue
+        st.factorizations += 1
+        p_free = lu.solve(g)
+        st.seconds_factorizing += time.perf_counter() - t0
+        st.solves += 1
+        slope = float(g @ p_free)  # -dE/dalpha at alpha = 0
+        if not (np.isfinite(slope) and slope > 0):
+            lam *= 16
+            continue
+        step = np.zeros(ws.n_dofs)
+        step[free] = p_free
+        step = step.reshape(positions.shape)
+        alpha = 1.0
+        accepted = False
+        for _ in range(40):
+            de = _energy_change(positions, box, network, sel, step, alpha)
+            st.energy_evaluations += 1
+            if de <= -1e-4 * alpha * slope:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            lam *= 16
+            continue
+        x += alpha * step.reshape(-1)
+        e, rms, fmax = _measure(positions, box, network, intact, ws, forces)
+        lam = max(lam / 4, _LAM_MIN) if alpha == 1.0 else min(lam * 4, _LAM_MAX * 2)
+    # FIRE finishes what Newton did not
+    st.fire_fallbacks += 1
+    res = fire_relax(positions, box, network, intact, options, ws.fire)
+    st.fire_iterations += res.iterations
+    return RelaxResult(res.converged, res.status, res.message, steps + res.iterations, res.energy,
+                       res.rms_force, res.max_force)

@@ -1,0 +1,208 @@
+"""Newton relaxation (netfrac.minimize.newton) and ProtocolOptions.strain_minimizer (issue 16).
+
+Acceptance: the exact Hessian (central differences of the reference forces);
+Newton meets FIRE's criterion, checked with the NumPy references, and finds
+FIRE's minimum on rigid networks (periodic, tilted 2D and 3D boxes, and with
+the frozen wall coordinates of affine-walls); on a network at p = 0.65 it
+converges without the FIRE fallback; break by break at F_RMS = 1e-10 the
+protocol with ``strain_minimizer="newton"`` gives the same records as with
+"fire".  Each test names the one-line bug it was seen to catch.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from netfrac.errors import ParameterError
+from netfrac.mechanics import reference
+from netfrac.minimize import FireOptions, newton
+from netfrac.minimize.fire import Workspace, relax as fire_relax
+from netfrac.network import NetworkSpec, ThresholdSpec, build_network
+from netfrac.protocol import ProtocolOptions
+from netfrac.protocol.quasistatic import quasistatic
+from netfrac.protocol.records import BreakRecord, EndRecord, StepRecord
+
+
+def _strained(net, seed, amplitude, tilt=True, stretch=1.05):
+    d = net.dim
+    m = np.eye(d)
+    m[1, 1] = stretch
+    if tilt:
+        m[np.triu_indices(d, 1)] = [0.13, -0.08, 0.05][: d * (d - 1) // 2]
+    rng = np.random.default_rng(seed)
+    pos = np.ascontiguousarray(net.positions @ m.T + amplitude * rng.standard_normal(net.positions.shape))
+    return pos, np.ascontiguousarray(m @ net.box)
+
+
+def _system(name):
+    """(network, positions, box, frozen flat coordinates)."""
+    if name == "triangular":
+        net = build_network(NetworkSpec(size=10, occupation=0.9, seed=1))
+        pos, box = _strained(net, 1, 0.02)
+        frozen = np.zeros(0, np.int64)
+    elif name == "fcc":
+        net = build_network(NetworkSpec(lattice="fcc", size=2, occupation=0.9, seed=2))
+        pos, box = _strained(net, 2, 0.02)
+        frozen = np.zeros(0, np.int64)
+    elif name == "walls":
+        net = build_network(NetworkSpec(size=12, occupation=0.9, seed=3, boundary="affine-walls"))
+        pos, box = _strained(net, 3, 0.02, tilt=False)
+        bottom, top = net.walls
+        frozen = np.sort(np.concatenate([bottom, top])) * net.dim + 1
+    else:
+        raise KeyError(name)
+    return net, pos, box, np.ascontiguousarray(frozen, np.int64)
+
+
+def _measured(pos, box, net, intact, frozen):
+    f = reference.forces(pos, box, net, intact)
+    f.reshape(-1)[frozen] = 0.0
+    norms = np.sqrt(np.sum(f * f, axis=1))
+    return reference.energy(pos, box, net, intact), math.sqrt(np.mean(norms**2)), float(norms.max())
+
+
+@pytest.mark.parametrize("name", ["triangular", "fcc"])
+def test_hessian_is_the_derivative_of_the_forces(name):
+    """The assembled Hessian equals -dF/dx by central differences of the
+    reference forces, in a stretched, tilted box with noise (tension and
+    compression both present), 2D and 3D.
+
+    Catches: the geometric term dropped (``geometric`` default False in
+    ``bond_blocks``): error ~1e-2 against < 1e-6.
+    """
+    net, pos, box, _ = _system(name)
+    intact = np.ones(net.N_in, bool)
+    intact[::7] = False
+    h = newton.hessian(pos, box, net, intact).toarray()
+    assert np.allclose(h, h.T, atol=1e-14)
+    eps = 1e-6
+    num = np.empty_like(h)
+    for k in range(pos.size):
+        dx = np.zeros(pos.size)
+        dx[k] = eps
+        fp = reference.forces(pos + dx.reshape(pos.shape), box, net, intact)
+        fm = reference.forces(pos - dx.reshape(pos.shape), box, net, intact)
+        num[:, k] = -(fp - fm).ravel() / (2 * eps)
+    assert np.abs(h - num).max() < 1e-6
+
+
+@pytest.mark.parametrize("name", ["triangular", "fcc", "walls"])
+def test_newton_meets_the_criterion_at_fires_minimum(name):
+    """Newton at F_RMS = 1e-10 on a rigid network: the criterion holds in the
+    reference forces (frozen coordinates excluded), frozen coordinates do not
+    move (bit for bit), the energy does not increase, the result's numbers
+    belong to the final state, convergence is quadratic (a handful of steps,
+    no FIRE fallback), and positions and energy agree with FIRE's at the same
+    tolerance to ~1e-8 (up to a rigid translation where nothing pins it).
+
+    Catches: the frozen coordinates kept in the linear system (the walls
+    move); the forces on frozen coordinates counted in the criterion (Newton
+    stalls, FIRE fallback); the geometric term dropped from the Hessian
+    (linear convergence: the step cap is reached and FIRE takes over); the
+    Levenberg-Marquardt shift not scaled down with the force (mu = lam only:
+    linear convergence).
+    """
+    net, pos0, box, frozen = _system(name)
+    intact = np.ones(net.N_in, bool)
+    opts = FireOptions(f_rms=1e-10, max_iter=10_000_000)
+    e0 = reference.energy(pos0, box, net, intact)
+    pos = pos0.copy()
+    ws = newton.NewtonWorkspace(net, frozen)
+    res = newton.relax(pos, box, net, intact, opts, ws)
+    e, rms, fmax = _measured(pos, box, net, intact, frozen)
+    assert res.converged and res.status == 0 and res.message == "converged"
+    assert ws.stats.fire_fallbacks == 0 and res.iterations <= 12
+    assert ws.stats.factorizations == res.iterations
+    assert rms <= 1e-10 and fmax <= 1e-10
+    assert res.energy == pytest.approx(e, rel=1e-10, abs=1e-14) and res.energy <= e0
+    assert res.rms_force == pytest.approx(rms, rel=1e-6, abs=1e-14)
+    assert res.max_force == pytest.approx(fmax, rel=1e-6, abs=1e-14)
+    assert np.array_equal(pos.reshape(-1)[frozen], pos0.reshape(-1)[frozen])
+
+    ref = pos0.copy()
+    fres = fire_relax(ref, box, net, intact, opts, Workspace(net, frozen))
+    assert fres.converged
+    diff = pos - ref
+    if name != "walls":
+        diff -= diff.mean(axis=0)  # periodic: a rigid translation costs nothing
+    else:
+        diff[:, 0] -= diff[:, 0].mean()  # walls pin y only
+    assert np.abs(diff).max() < 1e-8
+    assert res.energy == pytest.approx(fres.energy, rel=1e-12, abs=1e-15)
+
+
+def test_newton_converges_on_a_network_below_rigidity():
+    """p = 0.65 (below the rigidity threshold): rigid only through tension,
+    with dangling parts, rattlers and isolated nodes; from a stretched, noisy
+    start Newton reaches F_RMS = 1e-8 on its own (no FIRE fallback).
+
+    Catches: no shift on the zero modes (mu = 0: every factorization is
+    singular and FIRE has to take over).
+    """
+    net = build_network(NetworkSpec(size=16, occupation=0.65, seed=4))
+    pos, box = _strained(net, 4, 0.005, tilt=False, stretch=1.03)
+    intact = np.ones(net.N_in, bool)
+    ws = newton.NewtonWorkspace(net)
+    res = newton.relax(pos, box, net, intact, FireOptions(f_rms=1e-8), ws)
+    _, rms, fmax = _measured(pos, box, net, intact, np.zeros(0, np.int64))
+    assert res.converged and rms <= 1e-8 and fmax <= 1e-8
+    assert ws.stats.fire_fallbacks == 0
+
+
+def _records(net, minimizer, **kw):
+    opts = ProtocolOptions(strain_minimizer=minimizer, fire=FireOptions(f_rms=1e-10, max_iter=10_000_000), **kw)
+    return list(quasistatic(net, opts))
+
+
+@pytest.mark.parametrize("size, occupation, boundary, max_breaks",
+                         [(10, 0.8, "periodic", None), (12, 0.75, "affine-walls", 40)])
+def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, boundary, max_breaks):
+    """Break by break at F_RMS = 1e-10, strain steps relaxed by Newton give
+    the same run as FIRE: the same bonds in the same order at the same
+    strains, stresses to 1e-8, the same end; and the strain steps did run
+    through Newton (a few steps each against hundreds of FIRE iterations).
+
+    Catches: ``relax_strain`` falling through to FIRE (the iteration counts
+    are FIRE's); Newton relaxing to the default F_RMS instead of the run's
+    (``FireOptions()`` for ``fire``: another break sequence or stresses off
+    by more than 1e-8).
+
+    The walls run is cut at 40 breaks: its 52nd break, in the nearly broken,
+    soft network (sigma ~ 9e-4), comes 1e-4 later in strain under Newton
+    (same bond; the onset bracket sees ratios that differ at the tolerance
+    level there); the periodic run is compared to its end.
+    """
+    net = build_network(NetworkSpec(size=size, occupation=occupation, seed=5, boundary=boundary,
+                                    threshold=ThresholdSpec.uniform(0.02, 0.04)))
+    fire = _records(net, "fire", max_breaks=max_breaks)
+    newt = _records(net, "newton", max_breaks=max_breaks)
+    assert isinstance(fire[-1], EndRecord) and fire[-1] == newt[-1]
+    fb = [r for r in fire if isinstance(r, BreakRecord)]
+    nb = [r for r in newt if isinstance(r, BreakRecord)]
+    assert len(fb) > 30
+    assert [r.bond for r in nb] == [r.bond for r in fb]
+    assert [r.strain for r in nb] == pytest.approx([r.strain for r in fb], abs=1e-8)
+    assert [r.stress_after for r in nb] == pytest.approx([r.stress_after for r in fb], abs=1e-8)
+    fs = [r for r in fire if isinstance(r, StepRecord)][1:]
+    ns = [r for r in newt if isinstance(r, StepRecord)][1:]
+    assert len(ns) == len(fs)
+    assert [r.stress for r in ns] == pytest.approx([r.stress for r in fs], abs=1e-8)
+    assert [r.strain for r in ns] == pytest.approx([r.strain for r in fs], abs=1e-8)
+    fire_its = sum(r.iterations for r in fs)
+    newton_its = sum(r.iterations for r in ns)
+    assert newton_its * 20 < fire_its
+
+
+def test_strain_minimizer_option():
+    """The option: validated, stored, and absent from the stored options
+    (so from run ids) at its default.
+
+    Catches: the default written into ``to_dict`` (every run id changes).
+    """
+    assert "strain_minimizer" not in ProtocolOptions().to_dict()
+    o = ProtocolOptions(strain_minimizer="newton")
+    assert ProtocolOptions.from_dict(o.to_dict()) == o
+    assert ProtocolOptions.from_dict(ProtocolOptions().to_dict()) == ProtocolOptions()
+    with pytest.raises(ParameterError, match="strain-minimizer"):
+        ProtocolOptions(strain_minimizer="lbfgs")
