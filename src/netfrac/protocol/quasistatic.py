@@ -22,7 +22,8 @@ from ..errors import ParameterError
 from ..mechanics import bond_ratio, max_ratio
 from ..minimize import FireOptions, relax
 from ..minimize.active import ActiveRegion, ActiveRegionOptions
-from ..minimize.fire import RelaxResult, Workspace
+from ..minimize.backend import BACKENDS, make_backend
+from ..minimize.fire import FireParams, RelaxResult, Workspace
 from .connectivity import LocalRejoin
 from .loading import LOADINGS, make_loading
 from .records import BreakRecord, EndRecord, StepRecord
@@ -30,7 +31,6 @@ from .records import BreakRecord, EndRecord, StepRecord
 from .onset import ONSETS, STEP_SLACK as _STEP_SLACK, make_onset
 
 PREDICTORS = ("secant", "affine")
-STRAIN_MINIMIZERS = ("fire", "newton")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,10 +70,6 @@ class ProtocolOptions:
         "Start of each strain-step relaxation: 'affine' maps the last relaxed state affinely; 'secant' adds "
         "the last non-affine displacement, scaled to the new step (reset by every break).  Both relax to "
         "the same F_RMS; only the iteration count differs.")})
-    strain_minimizer: str = field(default="fire", metadata={"choices": STRAIN_MINIMIZERS, "help": (
-        "Minimizer of the relaxation after each strain increment (rejected tries included): 'fire', or "
-        "'newton' (exact spring Hessian, SuperLU, Levenberg-Marquardt shift, line search; same F_RMS "
-        "criterion; FIRE finishes if it stalls).  The relaxation at rest and after breaks stays FIRE.")})
     loading: str = field(default="uniaxial", metadata={"choices": LOADINGS, "help": (
         "'uniaxial' (along y) or 'shear' (simple shear of the periodic box, stress sigma_xy); the "
         "network's boundary picks the variant (docs/model.md §3).")})
@@ -87,6 +83,11 @@ class ProtocolOptions:
     active_max_fraction: float = field(default=0.25, metadata={"help": (
         "Active region: a region grown beyond this fraction of the nodes is replaced by a global "
         "relaxation.")})
+    backend: str = field(default="cpu", metadata={"choices": BACKENDS, "help": (
+        "Engine of the relaxations and the top-ratio search: 'cpu' (Numba, the default), 'jax' (JAX, "
+        "float64, on its default device; needs jax installed), 'gpu' (JAX on a GPU; refused without "
+        "one).  The protocol, records and files are the same; results agree to the force tolerance, "
+        "not bit for bit, so a non-default backend is part of the run id.")})
     fire: FireOptions = field(default_factory=FireOptions, metadata={"help": "Minimizer options, F_RMS included."})
 
     def __post_init__(self):
@@ -109,13 +110,15 @@ class ProtocolOptions:
             raise ParameterError("loading", f"unknown loading {self.loading!r}; known: {', '.join(LOADINGS)}")
         if self.predictor not in PREDICTORS:
             raise ParameterError("predictor", f"must be one of {PREDICTORS} (got {self.predictor!r})")
-        if self.strain_minimizer not in STRAIN_MINIMIZERS:
-            raise ParameterError("strain-minimizer",
-                                 f"must be one of {STRAIN_MINIMIZERS} (got {self.strain_minimizer!r})")
         if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
         if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
             raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
+        if self.backend not in BACKENDS:
+            raise ParameterError("backend", f"must be one of {BACKENDS} (got {self.backend!r})")
+        if self.backend != "cpu" and self.active_radius:
+            raise ParameterError("active-radius", f"the active region runs on the 'cpu' backend only "
+                                 f"(got backend {self.backend!r}); use active_radius 0 there")
         # the region's other options are checked even while it is off
         self._region_options(max(int(self.active_radius), 1))
 
@@ -132,8 +135,9 @@ class ProtocolOptions:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["fire"] = self.fire.to_dict()
-        if d["strain_minimizer"] == "fire":
-            del d["strain_minimizer"]  # the default leaves run ids and stored options as they were
+        if d["backend"] == "cpu":
+            # the default engine leaves run ids and stored options as they were
+            del d["backend"]
         return d
 
     @classmethod
@@ -262,35 +266,21 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     st = state if state is not None else ProtocolState.at_rest(network)
     loading = make_loading(opts.loading, network)
     a, b = loading.stress_component
-    ws = Workspace(network, frozen_dofs=loading.frozen_dofs)
+    engine = make_backend(opts.backend)
+    params = FireParams.from_options(fire)
+    ws = engine.workspace(network, loading.frozen_dofs)
     region_options = opts.active_region()
     active = ActiveRegion(network, region_options, ws) if region_options is not None else None
     rejoined = LocalRejoin(network)
 
     def do_relax() -> RelaxResult:
-        res = relax(st.positions, st.box, network, st.intact, fire, ws)
+        res = engine.relax(st.positions, st.box, network, st.intact, params, ws)
         st.relaxations += 1
         st.iterations += res.iterations
         return res
 
     def sigma() -> float:
         return float(loading.stress_tensor(st.positions, st.box, st.intact)[a, b])
-
-    newton_ws = None
-
-    def relax_strain() -> RelaxResult:
-        """The relaxation after a strain increment: ``opts.strain_minimizer``."""
-        nonlocal newton_ws
-        if opts.strain_minimizer != "newton":
-            return do_relax()
-        from ..minimize import newton
-
-        if newton_ws is None:
-            newton_ws = newton.NewtonWorkspace(network, loading.frozen_dofs)
-        res = newton.relax(st.positions, st.box, network, st.intact, fire, newton_ws)
-        st.relaxations += 1
-        st.iterations += res.iterations
-        return res
 
     if st.end is not None:  # resumed from the last step record of a finished run
         yield st.end
@@ -323,7 +313,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             # resumed from a break record: the avalanche's bookkeeping is in
             # the state, and its next bond a pure function of the configuration
             if st.pending_end is None:
-                best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+                best, r_max, n_over = engine.max_ratio(st.positions, st.box, network, st.intact)
             else:
                 n_over = 0
         else:
@@ -341,7 +331,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 affine_start = st.positions.copy()
                 if st.secant is not None:
                     st.positions += (d_eps / st.secant_step) * st.secant
-            res = relax_strain()
+            res = do_relax()
             if not res.converged:
                 yield _not_converged(res, f"at strain {new_strain:.6g}")
                 return
@@ -349,7 +339,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 # the non-affine displacement of this step, for the next one
                 st.secant = st.positions - affine_start
                 st.secant_step = d_eps
-            best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+            best, r_max, n_over = engine.max_ratio(st.positions, st.box, network, st.intact)
             if n_over == 0:
                 st.strain = new_strain
                 s = sigma()
@@ -406,7 +396,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             yield record
             if st.pending_end is not None:
                 break
-            best, r_max, n_over = max_ratio(st.positions, st.box, network, st.intact)
+            best, r_max, n_over = engine.max_ratio(st.positions, st.box, network, st.intact)
         # likewise at the step record that closes the avalanche
         onset.avalanche()
         st.secant = None

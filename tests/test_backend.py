@@ -1,0 +1,249 @@
+"""The engine seam (FireParams, Adjacency), the backend interface and the JAX backend on CPU.
+
+JAX is in the test extra (its CPU build), so the JAX tests run here; no GPU
+is exercised by this file.
+"""
+
+import importlib
+import inspect
+import sys
+
+import numpy as np
+import pytest
+
+from netfrac.errors import ParameterError
+from netfrac.mechanics import reference
+from netfrac.minimize import FireOptions, _fire
+from netfrac.minimize.backend import CpuBackend, make_backend
+from netfrac.minimize.fire import FireParams
+from netfrac.network import Adjacency
+from netfrac.protocol import ProtocolOptions
+from netfrac.protocol.quasistatic import ProtocolState, quasistatic
+from netfrac.protocol.records import BreakRecord, StepRecord
+
+from conftest import chain_network
+
+qs_module = importlib.import_module("netfrac.protocol.quasistatic")
+
+
+def test_fire_params_follow_the_kernel_signature():
+    """Every FireParams field is the kernel parameter of the same name and place.
+
+    Catches: two fields swapped in FireParams (dt0 and dt_max) or in from_options."""
+    names = list(inspect.signature(_fire.fire_relax.py_func).parameters)
+    assert list(FireParams._fields) == names[10:]
+    o = FireOptions(f_rms=1e-6, max_force_criterion=False, variant=2, dt0=0.03, dt_max=0.3, dt_min=0.01,
+                    n_min=7, f_inc=1.2, f_dec=0.4, alpha_start=0.2, f_alpha=0.98, max_iter=999)
+    p = FireParams.from_options(o)
+    assert p.kernel_args() == (1e-6, False, 2, 0.03, 0.3, 0.01, 7, 1.2, 0.4, 0.2, 0.98, 999)
+    assert [type(v) for v in p.kernel_args()] == [float, bool, int, float, float, float, int, float, float,
+                                                   float, float, int]
+
+
+def test_adjacency_is_a_named_record(make_network):
+    """Catches: Network.adjacency returning a bare tuple (or the fields in another order)."""
+    net = make_network(size=6, occupation=0.8, seed=1)
+    adj = net.adjacency
+    assert isinstance(adj, Adjacency)
+    start, neighbour, bond = adj
+    assert start is adj.start and neighbour is adj.neighbour and bond is adj.bond
+    assert start.size == net.n_nodes + 1 and bond.size == 2 * net.N_in
+
+
+def test_jax_missing_is_an_honest_parameter_error(monkeypatch):
+    """Catches: the ImportError escaping (or a silent fall back to 'cpu') when JAX is absent."""
+    monkeypatch.setitem(sys.modules, "jax", None)  # import jax now raises ImportError
+    for name in ("jax", "gpu"):
+        with pytest.raises(ParameterError, match="needs JAX, which is not installed.*pip install"):
+            make_backend(name)
+    with pytest.raises(ParameterError, match="unknown backend"):
+        make_backend("cuda")
+    assert isinstance(make_backend("cpu"), CpuBackend)
+
+
+def test_gpu_is_refused_without_a_gpu():
+    """Catches: 'gpu' quietly running JAX on the CPU when no GPU is visible."""
+    import jax
+
+    if any(d.platform in ("gpu", "cuda") for d in jax.devices()):
+        assert make_backend("gpu").name == "gpu"
+    else:
+        with pytest.raises(ParameterError, match="JAX sees no GPU"):
+            make_backend("gpu")
+
+
+def test_protocol_options_backend_field():
+    """Catches: backend 'cpu' written into to_dict (every existing run id would change),
+    an unknown name accepted, or the CPU-only active region allowed under JAX."""
+    assert "backend" not in ProtocolOptions().to_dict()
+    assert ProtocolOptions.from_dict(ProtocolOptions(backend="jax").to_dict()).backend == "jax"
+    with pytest.raises(ParameterError, match="backend"):
+        ProtocolOptions(backend="cuda")
+    with pytest.raises(ParameterError, match="active-radius"):
+        ProtocolOptions(backend="jax", active_radius=4)
+
+
+class CountingBackend(CpuBackend):
+    def __init__(self):
+        self.calls = {"relax": 0, "max_ratio": 0}
+
+    def relax(self, *a, **kw):
+        self.calls["relax"] += 1
+        return super().relax(*a, **kw)
+
+    def max_ratio(self, *a, **kw):
+        self.calls["max_ratio"] += 1
+        return super().max_ratio(*a, **kw)
+
+
+def test_protocol_relaxes_and_ranks_through_its_backend(monkeypatch, make_network):
+    """Catches: the protocol calling fire.relax or mechanics.max_ratio directly, past the backend."""
+    engine = CountingBackend()
+    monkeypatch.setattr(qs_module, "make_backend", lambda name: engine)
+    net = make_network(size=8, occupation=0.9, seed=2)
+    st = ProtocolState.at_rest(net)
+    records = list(quasistatic(net, ProtocolOptions(max_breaks=5), st))
+    assert engine.calls["relax"] == st.relaxations > 1
+    n_steps = sum(isinstance(r, StepRecord) for r in records)
+    assert engine.calls["max_ratio"] >= n_steps - 1 > 0
+
+
+# --- the JAX backend on JAX's CPU device -------------------------------------------------------
+
+CASES = [
+    dict(lattice="triangular", size=8, occupation=0.8, seed=1),
+    dict(lattice="kagome", size=8, occupation=0.9, seed=2),
+    dict(lattice="fcc", size=3, occupation=0.8, seed=3),
+    dict(lattice="diamond3d", size=2, occupation=0.9, seed=4),
+]
+
+
+def _state(net, seed, shear=0.0):
+    rng = np.random.default_rng(seed)
+    box = net.box.copy()
+    box[1, 1] *= 1.02
+    box[0, 1] += shear * box[1, 1]  # tilted box: the shifts see the off-diagonal entry
+    pos = net.positions @ (box @ np.linalg.inv(net.box)).T + 0.01 * rng.standard_normal(net.positions.shape)
+    intact = rng.random(net.N_in) > 0.1
+    return np.ascontiguousarray(pos), box, intact
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c["lattice"])
+def test_jax_mechanics_match_numba(make_network, case):
+    """Energy, forces, stress, strains and top ratio of the JAX backend against the Numba
+    kernels (1e-12 relative), drawn thresholds, a tilted box, broken bonds.
+
+    Catches: a sign flipped in the node-bond table (the j end's force), the box
+    transposed in the bond vectors, broken bonds left in the gather."""
+    from netfrac.network import ThresholdSpec
+
+    net = make_network(threshold=ThresholdSpec(kind="uniform", minimum=0.02, maximum=0.05), **case)
+    pos, box, intact = _state(net, 7, shear=0.1)
+    cpu, jx = make_backend("cpu"), make_backend("jax")
+    e1, f1 = cpu.energy_forces(pos, box, net, intact)
+    e2, f2 = jx.energy_forces(pos, box, net, intact)
+    assert e2 == pytest.approx(e1, rel=1e-12)
+    assert np.abs(f2 - f1).max() <= 1e-12 * np.abs(f1).max()
+    s1, s2 = cpu.stress_tensor(pos, box, net, intact), jx.stress_tensor(pos, box, net, intact)
+    assert np.abs(s2 - s1).max() <= 1e-12 * np.abs(s1).max()
+    b1, b2 = cpu.bond_strains(pos, box, net, intact), jx.bond_strains(pos, box, net, intact)
+    assert np.array_equal(np.isinf(b1), ~intact) and np.array_equal(np.isinf(b2), ~intact)
+    assert np.abs(b2[intact] - b1[intact]).max() <= 1e-13  # strains are differences l - l0: absolute
+    best, r, n = jx.max_ratio(pos, box, net, intact)
+    assert (best, n) == cpu.max_ratio(pos, box, net, intact)[::2] and r == pytest.approx(
+        cpu.max_ratio(pos, box, net, intact)[1], rel=1e-12)
+
+
+def test_jax_top_ratio_ties_go_to_the_lowest_bond():
+    """Chains stretched by exactly 1.5: every bond has the same ratio, bit for bit.
+
+    Catches: the last maximum (or any but the first) taken on ties, a broken bond
+    ranked, n_over miscounted."""
+    net = chain_network([0.0, 2.0, 4.0], 4, 0.03)
+    pos = net.positions.copy()
+    box = net.box.copy()
+    pos[:, 1] *= 1.5
+    box[1, 1] *= 1.5
+    intact = np.ones(net.N_in, bool)
+    jx = make_backend("jax")
+    ratios = jx.bond_strains(pos, box, net, intact) / net.threshold
+    assert np.all(ratios == ratios[0])
+    assert jx.max_ratio(pos, box, net, intact) == make_backend("cpu").max_ratio(pos, box, net, intact) \
+        == (0, ratios[0], net.N_in)
+    intact[[0, 1, 5]] = False
+    assert jx.max_ratio(pos, box, net, intact) == (2, ratios[0], net.N_in - 3)
+    assert jx.max_ratio(pos, box, net, np.zeros(net.N_in, bool)) == (-1, -np.inf, 0)
+
+
+@pytest.mark.parametrize("variant, use_max", [(1, True), (2, True), (1, False)])
+@pytest.mark.parametrize("case", CASES[::2], ids=lambda c: c["lattice"])
+def test_jax_relaxation_matches_numba_and_meets_the_criterion(make_network, case, variant, use_max):
+    """The JAX FIRE from the same start: the same iterations, positions within 1e-10,
+    the criterion met by the NumPy reference forces, frozen coordinates unmoved,
+    and bit-identical from run to run.
+
+    Catches: FIRE 2.0's half step back dropped, the max criterion always on (or
+    ignored), frozen coordinates moving, the dt growth tested before n_pos is counted."""
+    net = make_network(**case)
+    pos0, box, intact = _state(net, 3)
+    frozen = np.array([0, 1, 3 * net.dim + 1])
+    opts = FireOptions(variant=variant, max_force_criterion=use_max)
+    params = FireParams.from_options(opts)
+    out = {}
+    for name in ("cpu", "jax", "jax"):
+        engine = make_backend(name)
+        pos = pos0.copy()
+        res = engine.relax(pos, box, net, intact, params, engine.workspace(net, frozen))
+        assert res.converged
+        if name in out:
+            assert np.array_equal(pos, out[name][0]) and res == out[name][1]
+        out[name] = (pos, res)
+    (p1, r1), (p2, r2) = out["cpu"], out["jax"]
+    assert r2.iterations == r1.iterations
+    assert np.abs(p2 - p1).max() <= 1e-10
+    assert np.array_equal(p2.reshape(-1)[frozen], pos0.reshape(-1)[frozen])
+    f = reference.forces(p2, box, net, intact)
+    f.reshape(-1)[frozen] = 0.0
+    fa = np.sqrt((f * f).sum(axis=1))
+    assert np.sqrt((fa ** 2).mean()) <= opts.f_rms
+    if use_max:
+        assert fa.max() <= opts.f_rms
+    assert r2.rms_force == pytest.approx(np.sqrt((fa ** 2).mean()), rel=1e-6)
+
+
+def _run(net, backend, **kw):
+    st = ProtocolState.at_rest(net)
+    records = list(quasistatic(net, ProtocolOptions(backend=backend, **kw), st))
+    return records, st
+
+
+@pytest.mark.parametrize("kw", [
+    dict(spec=dict(size=12, occupation=0.8, seed=3), options=dict()),
+    dict(spec=dict(size=10, occupation=0.85, seed=5, boundary="affine-walls"),
+         options=dict(fire=FireOptions(variant=2))),
+    dict(spec=dict(size=10, occupation=0.85, seed=6), options=dict(loading="shear", max_breaks=30)),
+], ids=["uniaxial", "walls-fire2", "shear"])
+def test_protocol_on_jax_breaks_the_same_bonds_as_cpu(make_network, kw):
+    """Whole small runs: backend 'jax' gives the same break sequence, end and strains
+    as 'cpu', stresses to 1e-8, and the same records on a second jax run.
+
+    Catches: the walls' frozen coordinates not reaching the JAX workspace, the
+    protocol ranking bonds with a stale (pre-relaxation) state."""
+    from netfrac.network import ThresholdSpec
+
+    net = make_network(threshold=ThresholdSpec(kind="uniform", minimum=0.02, maximum=0.05), **kw["spec"])
+    rec_cpu, st_cpu = _run(net, "cpu", **kw["options"])
+    rec_jax, st_jax = _run(net, "jax", **kw["options"])
+    breaks = [r for r in rec_cpu if isinstance(r, BreakRecord)]
+    breaks_jax = [r for r in rec_jax if isinstance(r, BreakRecord)]
+    assert len(breaks) > 5
+    assert [r.bond for r in breaks_jax] == [r.bond for r in breaks]
+    # the bracketing onset interpolates the top ratio: strains agree to rounding, not bit for bit
+    assert np.allclose([r.strain for r in breaks_jax], [r.strain for r in breaks], rtol=1e-10, atol=0)
+    assert rec_jax[-1] == rec_cpu[-1] and len(rec_jax) == len(rec_cpu)
+    for a, b in zip(rec_cpu, rec_jax):
+        if isinstance(a, StepRecord):
+            assert b.strain == pytest.approx(a.strain, rel=1e-10) and b.stress == pytest.approx(a.stress, rel=1e-8, abs=1e-12)
+    assert np.abs(st_jax.positions - st_cpu.positions).max() <= 1e-8
+    rec_again, st_again = _run(net, "jax", **kw["options"])
+    assert rec_again == rec_jax and np.array_equal(st_again.positions, st_jax.positions)
