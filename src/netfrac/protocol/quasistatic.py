@@ -31,6 +31,7 @@ from .records import BreakRecord, EndRecord, StepRecord
 from .onset import ONSETS, STEP_SLACK as _STEP_SLACK, make_onset
 
 PREDICTORS = ("secant", "affine")
+STRAIN_MINIMIZERS = ("fire", "newton")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,6 +71,10 @@ class ProtocolOptions:
         "Start of each strain-step relaxation: 'affine' maps the last relaxed state affinely; 'secant' adds "
         "the last non-affine displacement, scaled to the new step (reset by every break).  Both relax to "
         "the same F_RMS; only the iteration count differs.")})
+    strain_minimizer: str = field(default="fire", metadata={"choices": STRAIN_MINIMIZERS, "help": (
+        "Minimizer of the relaxation after each strain increment (rejected tries included): 'fire', or "
+        "'newton' (exact spring Hessian, SuperLU, Levenberg-Marquardt shift, line search; same F_RMS "
+        "criterion; FIRE finishes if it stalls).  The relaxation at rest and after breaks stays FIRE.")})
     loading: str = field(default="uniaxial", metadata={"choices": LOADINGS, "help": (
         "'uniaxial' (along y) or 'shear' (simple shear of the periodic box, stress sigma_xy); the "
         "network's boundary picks the variant (docs/model.md §3).")})
@@ -110,6 +115,9 @@ class ProtocolOptions:
             raise ParameterError("loading", f"unknown loading {self.loading!r}; known: {', '.join(LOADINGS)}")
         if self.predictor not in PREDICTORS:
             raise ParameterError("predictor", f"must be one of {PREDICTORS} (got {self.predictor!r})")
+        if self.strain_minimizer not in STRAIN_MINIMIZERS:
+            raise ParameterError("strain-minimizer",
+                                 f"must be one of {STRAIN_MINIMIZERS} (got {self.strain_minimizer!r})")
         if self.max_breaks is not None and (isinstance(self.max_breaks, bool) or self.max_breaks < 1):
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
         if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
@@ -135,6 +143,8 @@ class ProtocolOptions:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["fire"] = self.fire.to_dict()
+        if d["strain_minimizer"] == "fire":
+            del d["strain_minimizer"]  # the default leaves run ids and stored options as they were
         if d["backend"] == "cpu":
             # the default engine leaves run ids and stored options as they were
             del d["backend"]
@@ -282,6 +292,22 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     def sigma() -> float:
         return float(loading.stress_tensor(st.positions, st.box, st.intact)[a, b])
 
+    newton_ws = None
+
+    def relax_strain() -> RelaxResult:
+        """The relaxation after a strain increment: ``opts.strain_minimizer``."""
+        nonlocal newton_ws
+        if opts.strain_minimizer != "newton":
+            return do_relax()
+        from ..minimize import newton
+
+        if newton_ws is None:
+            newton_ws = newton.NewtonWorkspace(network, loading.frozen_dofs)
+        res = newton.relax(st.positions, st.box, network, st.intact, fire, newton_ws)
+        st.relaxations += 1
+        st.iterations += res.iterations
+        return res
+
     if st.end is not None:  # resumed from the last step record of a finished run
         yield st.end
         return
@@ -331,7 +357,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 affine_start = st.positions.copy()
                 if st.secant is not None:
                     st.positions += (d_eps / st.secant_step) * st.secant
-            res = do_relax()
+            res = relax_strain()
             if not res.converged:
                 yield _not_converged(res, f"at strain {new_strain:.6g}")
                 return
