@@ -74,13 +74,11 @@ def test_gpu_is_refused_without_a_gpu():
 
 def test_protocol_options_backend_field():
     """Catches: backend 'cpu' written into to_dict (every existing run id would change),
-    an unknown name accepted, or the CPU-only active region allowed under JAX."""
+    or an unknown name accepted."""
     assert "backend" not in ProtocolOptions().to_dict()
     assert ProtocolOptions.from_dict(ProtocolOptions(backend="jax").to_dict()).backend == "jax"
     with pytest.raises(ParameterError, match="backend"):
         ProtocolOptions(backend="cuda")
-    with pytest.raises(ParameterError, match="active-radius"):
-        ProtocolOptions(backend="jax", active_radius=4)
 
 
 class CountingBackend(CpuBackend):
@@ -221,14 +219,15 @@ def _run(net, backend, **kw):
     dict(spec=dict(size=12, occupation=0.8, seed=3), options=dict()),
     dict(spec=dict(size=10, occupation=0.85, seed=5, boundary="affine-walls"),
          options=dict(fire=FireOptions(variant=2))),
-    dict(spec=dict(size=10, occupation=0.85, seed=6), options=dict(loading="shear", max_breaks=30)),
-], ids=["uniaxial", "walls-fire2", "shear"])
+    dict(spec=dict(size=10, occupation=0.85, seed=6), options=dict(loading="shear", max_breaks=30, active_radius=2, active_max_fraction=1.0)),
+], ids=["uniaxial", "walls-fire2", "shear-active"])
 def test_protocol_on_jax_breaks_the_same_bonds_as_cpu(make_network, kw):
     """Whole small runs: backend 'jax' gives the same break sequence, end and strains
     as 'cpu', stresses to 1e-8, and the same records on a second jax run.
 
-    Catches: the walls' frozen coordinates not reaching the JAX workspace, the
-    protocol ranking bonds with a stale (pre-relaxation) state."""
+    Catches: the walls' frozen coordinates dropped by JaxBackend.workspace (walls
+    case), the active region handed the JAX workspace (shear-active), the relaxed positions not copied back from the device (the protocol
+    then ranks bonds in the unrelaxed state)."""
     from netfrac.network import ThresholdSpec
 
     net = make_network(threshold=ThresholdSpec(kind="uniform", minimum=0.02, maximum=0.05), **kw["spec"])

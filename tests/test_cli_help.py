@@ -48,6 +48,7 @@ NON_DEFAULT = {
     "active_radius": (["--active-radius", "2"], 2),
     "active_far_force": (["--active-far-force", "20"], 20.0),
     "active_max_fraction": (["--active-max-fraction", "0.5"], 0.5),
+    "backend": (["--backend", "jax"], "jax"),
     "f_rms": (["--f-rms", "2e-5"], 2e-5),
     "max_force_criterion": (["--no-max-force-criterion"], False),
     "variant": (["--variant", "2"], 2),

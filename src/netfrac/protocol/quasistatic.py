@@ -91,8 +91,9 @@ class ProtocolOptions:
     backend: str = field(default="cpu", metadata={"choices": BACKENDS, "help": (
         "Engine of the relaxations and the top-ratio search: 'cpu' (Numba, the default), 'jax' (JAX, "
         "float64, on its default device; needs jax installed), 'gpu' (JAX on a GPU; refused without "
-        "one).  The protocol, records and files are the same; results agree to the force tolerance, "
-        "not bit for bit, so a non-default backend is part of the run id.")})
+        "one).  The protocol, records and files are the same; results agree to rounding, not bit for "
+        "bit, so a non-default backend is part of the run id.  The active region and Newton strain "
+        "steps stay on the CPU.")})
     fire: FireOptions = field(default_factory=FireOptions, metadata={"help": "Minimizer options, F_RMS included."})
 
     def __post_init__(self):
@@ -124,9 +125,6 @@ class ProtocolOptions:
             raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
         if self.backend not in BACKENDS:
             raise ParameterError("backend", f"must be one of {BACKENDS} (got {self.backend!r})")
-        if self.backend != "cpu" and self.active_radius:
-            raise ParameterError("active-radius", f"the active region runs on the 'cpu' backend only "
-                                 f"(got backend {self.backend!r}); use active_radius 0 there")
         # the region's other options are checked even while it is off
         self._region_options(max(int(self.active_radius), 1))
 
@@ -280,7 +278,12 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     params = FireParams.from_options(fire)
     ws = engine.workspace(network, loading.frozen_dofs)
     region_options = opts.active_region()
-    active = ActiveRegion(network, region_options, ws) if region_options is not None else None
+    if region_options is not None:
+        # the active region (its fallback included) runs on the Numba engine whatever the backend
+        active = ActiveRegion(network, region_options,
+                              ws if isinstance(ws, Workspace) else Workspace(network, loading.frozen_dofs))
+    else:
+        active = None
     rejoined = LocalRejoin(network)
 
     def do_relax() -> RelaxResult:
