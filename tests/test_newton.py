@@ -99,9 +99,9 @@ def test_newton_meets_the_criterion_at_fires_minimum(name):
     Catches: the frozen coordinates kept in the linear system (the walls
     move); the forces on frozen coordinates counted in the criterion (Newton
     stalls, FIRE fallback); the geometric term dropped from the Hessian
-    (linear convergence: the step cap is reached and FIRE takes over); the
-    Levenberg-Marquardt shift not scaled down with the force (mu = lam only:
-    linear convergence).
+    (linear convergence: the step cap is reached and FIRE takes over).
+    Not caught: the Levenberg-Marquardt shift not scaled with the force
+    (mu = lam; lam alone shrinks fast enough on these rigid networks).
     """
     net, pos0, box, frozen = _system(name)
     intact = np.ones(net.N_in, bool)
