@@ -19,6 +19,8 @@ failure record or S seconds (default 240) have passed.  Then one clean
     lost           runs of the plan without a run file at the end (must be 0)
     duplicated     runs completed more than once (claims/events.log; must be 0)
     orphans        processes of a dead runner still alive 8 s after it (must be 0)
+    clean stops    SIGTERM -> 143, SIGINT -> 130, within 10 s (a runner signalled while
+                   still importing, before it has workers, just dies: counted apart)
     table          the final table against the same campaign run once, in one
                    process, without faults (every column but wall_seconds)
 
@@ -150,7 +152,7 @@ def main(argv=None):
                     r.ended_at = time.monotonic()
                     if r.clean_stop is not None:
                         name, asked = r.clean_stop
-                        stops.append((name, r.proc.returncode, r.ended_at - asked))
+                        stops.append((name, r.proc.returncode, r.ended_at - asked, bool(r.seen)))
                     runners.remove(r)
                     ended.append(r)
             while len(runners) < args.runners:
@@ -191,16 +193,17 @@ def main(argv=None):
                     faults[kind] += 1
             time.sleep(0.05)
         soak_seconds = time.monotonic() - t_start
-        for r in runners:  # the soak is over: stop the survivors cleanly
-            r.clean_stop = ("SIGTERM", time.monotonic())
-            with_suppress(lambda: os.kill(r.pid, signal.SIGTERM))
+        for r in runners:  # the soak is over: stop the survivors cleanly (unless asked already)
+            if r.clean_stop is None:
+                r.clean_stop = ("SIGTERM", time.monotonic())
+                with_suppress(lambda: os.kill(r.pid, signal.SIGTERM))
         for r in runners:
             try:
                 r.proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 with_suppress(lambda: os.killpg(r.pid, signal.SIGKILL))
                 r.proc.wait()
-            stops.append((r.clean_stop[0], r.proc.returncode, time.monotonic() - r.clean_stop[1]))
+            stops.append((r.clean_stop[0], r.proc.returncode, time.monotonic() - r.clean_stop[1], bool(r.seen)))
             r.ended_at = time.monotonic()
             ended.append(r)
         time.sleep(8)
@@ -236,8 +239,12 @@ def main(argv=None):
     ref_seconds = time.monotonic() - t
     differing = table_differences(rows(spec.output), rows(ref.output))
 
+    # a runner signalled before its handlers were installed (still importing: no worker yet)
+    # dies by the signal, which is fine: it had started nothing
+    early = [s for s in stops if s[1] == -getattr(signal, s[0]) and not s[3]]
+    stops = [s for s in stops if s not in early]
     ok = not lost and not duplicated and not orphans and final.returncode == 0 and differing == 0 \
-        and all(code == (143 if name == "SIGTERM" else 130) and secs < 10 for name, code, secs in stops)
+        and all(code == (143 if name == "SIGTERM" else 130) and secs < 10 for name, code, secs, _ in stops)
     out = []
     out.append(f"netfrac campaign soak: {len(ids)} runs (triangular L = 8, 12), {args.runners} runners x "
                f"{args.workers} workers, faults every 1-4 s, seed {args.seed}, {os.cpu_count()} cores")
@@ -256,12 +263,14 @@ def main(argv=None):
     line("final clean run exit status", final.returncode)
     for k in ["worker-kill", "runner-kill", "group-kill", "runner-term", "runner-int"]:
         line(f"faults dealt: {k}", faults[k])
-    codes = Counter(f"{n}->{c}" for n, c, _ in stops)
+    codes = Counter(f"{n}->{c}" for n, c, *_ in stops)
     line("clean stops (signal->exit status)", ", ".join(f"{k} x{v}" for k, v in sorted(codes.items())) or "-")
-    line("slowest clean stop, s", f"{max((s for *_, s in stops), default=float('nan')):.2f}")
+    line("slowest clean stop, s", f"{max((s[2] for s in stops), default=float('nan')):.2f}")
+    line("signalled while starting (died, nothing begun)", len(early))
     line("runs interrupted at a checkpoint", events["interrupted"])
     line("runs resumed from a checkpoint", events["resume"])
     line("claims taken over (holder dead)", events["takeover"])
+    line("stale claims removed by a starting runner", events["stale-claim-removed"])
     line("runs failed by a lost worker (retried)", worker_failures)
     line("runs done when the soak ended", f"{before_final['done']}/{len(ids)}")
     line("locks left at the end", len(leftover_locks))

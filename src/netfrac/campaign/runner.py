@@ -607,8 +607,12 @@ def _drive_pool(sched: _Schedule, n: int, args, stop: StopRequest) -> None:
                 if t is None:
                     break
                 w = idle.pop()
+                try:
+                    w.conn.send((t, args, {"failure_mtime": sched.failure_mtime(t)}))
+                except OSError:  # it died idle: the run goes to another worker
+                    sched.queue.appendleft(t)
+                    continue
                 w.task = t
-                w.conn.send((t, args, {"failure_mtime": sched.failure_mtime(t)}))
             if not any(w.task is not None for w in workers) and sched.idle():
                 return
             pump(stopping=False)
@@ -787,7 +791,9 @@ def run_campaign(spec: CampaignSpec, *, workers: int | None = None, scheduler: s
     finally:
         if bar is not None:
             bar.close()
-    out = RunOutcome(campaign_status(spec))
+    # stopped: count, do not verify (opening every run file takes minutes in
+    # a large campaign, and a stop must end within seconds)
+    out = RunOutcome(campaign_status(spec, verify="none") if stop.requested else campaign_status(spec))
     out.failed_runs = sorted(t.id for t in tasks if _paths(d, t.id)[1].exists())
     out.session = sched.counts
     out.failed_ids = sched.failed_ids
