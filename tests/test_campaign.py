@@ -206,7 +206,7 @@ def test_dask_local_cluster_gives_the_same_table_as_the_process_pool(tmp_path):
     a = replace(spec_in(tmp_path / "a"), output=tmp_path / "a" / "out")
     b = replace(spec_in(tmp_path / "b"), output=tmp_path / "b" / "out")
     run_campaign(a, workers=2, progress=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         run_campaign(b, scheduler=cluster.scheduler_address, progress=False)
     ta, tb = table(a.output), table(b.output)
     assert len(ta) == len(tb) == 8
