@@ -67,3 +67,14 @@ def bond_id(network: Network, input_index: int) -> int:
 @pytest.fixture
 def make_chains():
     return chain_network
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the tests that import JAX (tests/test_backend.py, and those marked
+    ``jax``) after all others: JAX starts threads, and every later
+    ``os.fork`` (process pools, campaign runners, Dask) then warns, which is
+    an error here, and may deadlock."""
+    def uses_jax(item) -> bool:
+        return item.path.name == "test_backend.py" or item.get_closest_marker("jax") is not None
+
+    items.sort(key=uses_jax)  # stable: the order within each group is kept

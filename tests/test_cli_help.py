@@ -49,6 +49,7 @@ NON_DEFAULT = {
     "active_far_force": (["--active-far-force", "20"], 20.0),
     "active_max_fraction": (["--active-max-fraction", "0.5"], 0.5),
     "backend": (["--backend", "jax"], "jax"),
+    "strain_minimizer": (["--strain-minimizer", "newton"], "newton"),
     "f_rms": (["--f-rms", "2e-5"], 2e-5),
     "max_force_criterion": (["--no-max-force-criterion"], False),
     "variant": (["--variant", "2"], 2),
@@ -129,6 +130,7 @@ def test_every_field_has_a_test_value():
         assert NON_DEFAULT[f.name][1] != f.default, f.name
 
 
+@pytest.mark.jax  # --backend jax imports JAX into this process: run after every test that forks
 def test_every_field_given_reaches_the_run_file(tmp_path):
     """One L = 8 run with a non-default value for every field: each is in the
     run file's parameters.  Catches: a generated option whose value is
