@@ -138,7 +138,7 @@ def wait_for(condition, timeout=120.0, proc=None):
             return True
         if proc is not None and proc.poll() is not None:
             return condition()
-        time.sleep(0.02)
+        time.sleep(0.005)
     return False
 
 
@@ -149,6 +149,23 @@ def events(directory, kind=None):
 
 def completions(directory):
     return Counter(e["id"] for e in events(directory, "completed"))
+
+
+def two_fresh_runs(directory) -> bool:
+    """Two runs are claimed, both past their start, and one started just now,
+    so that it is still running when a stop reaches it (the runs of these
+    tests last 0.2-0.6 s; a stop takes up to one poll, 0.05 s, to arrive)."""
+    locks = list((Path(directory) / "claims").glob("*.lock"))
+    if len(locks) < 2:
+        return False
+    try:
+        ids = {json.loads(p.read_text())["id"] for p in locks}
+    except (OSError, ValueError, KeyError):
+        return False
+    starts = {e["id"]: e["time"] for e in events(directory) if e["event"] in ("start", "resume")}
+    if not ids <= set(starts):
+        return False
+    return time.time() - max(starts[i] for i in ids) < 0.05
 
 
 def n_run_files(directory):
@@ -171,7 +188,7 @@ def test_signal_stops_cleanly_and_the_same_command_continues(tmp_path, reference
     spec = spec_in(tmp_path)
     with Started(cli(tmp_path / "c.toml")) as proc:
         # half way: a run finished and the two workers on the next ones
-        assert wait_for(lambda: n_run_files(spec.output) >= 1 and len(list((spec.output / "claims").glob("*.lock"))) == 2,
+        assert wait_for(lambda: n_run_files(spec.output) >= 1 and two_fresh_runs(spec.output),
                         proc=proc), "the campaign ended before it could be interrupted"
         kids = descendants(proc.pid)
         assert len(kids) >= 2
@@ -583,7 +600,7 @@ def test_dask_stop_then_a_lost_worker(tmp_path, reference):
 
     def when_two_run(action):
         def go():
-            if wait_for(lambda: len(list(locks.glob("*.lock"))) >= 2, timeout=120):
+            if wait_for(lambda: two_fresh_runs(spec.output), timeout=120):
                 action()
         threading.Thread(target=go, daemon=True).start()
 

@@ -66,7 +66,7 @@ log = logging.getLogger("netfrac.campaign")
 #: Seconds a run in progress gets to reach its next record and checkpoint
 #: after a stop, before it is cut.
 GRACE_SECONDS = 5.0
-_POLL = 0.2  # seconds between looks at the pool or the cluster
+_POLL = 0.05  # seconds between looks at the pool or the cluster (a stop reaches the runs this fast)
 _RECHECK = 1.0  # seconds between looks at runs another runner holds
 
 # In a pool worker: a callable saying whether its runner wants it to stop
@@ -79,7 +79,7 @@ _stop_check = None
 
 class _StopCheck:
     """The ``should_stop`` part that asks the runner: this process's stop
-    flag, and a runner's stop file (Dask workers; looked at twice a second)."""
+    flag, and a runner's stop file (Dask workers; looked at every 0.05 s)."""
 
     def __init__(self, stop_file):
         self.stop_file = stop_file
@@ -95,7 +95,7 @@ class _StopCheck:
         elif self.stop_file is not None:
             now = time.monotonic()
             if now >= self._next:
-                self._next = now + 0.5
+                self._next = now + 0.05
                 self.seen = os.path.exists(self.stop_file)
         return self.seen
 
