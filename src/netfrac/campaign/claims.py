@@ -52,6 +52,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._files import pid_alive  # one definition, shared with the cleaner of stray temporaries
+
 #: Seconds between heartbeats of a held claim.
 HEARTBEAT_SECONDS = 2.0
 #: A claim whose heartbeat is older than this is stale (any host).
@@ -77,26 +79,6 @@ def lock_path(directory, run_id: str) -> Path:
 
 def _host() -> str:
     return socket.gethostname()
-
-
-def pid_alive(pid: int) -> bool:
-    """Whether process ``pid`` runs on this host (a zombie, dead but not yet
-    reaped by its parent, does not; one of another user does)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:
-        return True  # EPERM: it exists, another user's
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            stat = f.read()
-        state = stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3]
-        return state not in (b"Z", b"X")
-    except (OSError, ValueError):
-        return True  # no /proc (not Linux): os.kill said it exists
 
 
 @dataclass(frozen=True)
