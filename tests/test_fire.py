@@ -397,3 +397,23 @@ def test_largest_hessian_eigenvalue_of_unit_springs(make_network):
     diluted = make_network(size=16, occupation=0.65, seed=1)
     lam_d = largest_hessian_eigenvalue(diluted.positions, diluted.box, diluted, np.ones(diluted.N_in, bool), iterations=200)
     assert 4.5 < lam_d < 6.0
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+@pytest.mark.parametrize("f_rms", [1e-5, 1e-8])
+def test_newton_meets_the_same_contract(system, f_rms):
+    """The Newton minimizer (``strain_minimizer="newton"``) under the same
+    contract as FIRE: the criterion met by the reference forces, frozen
+    coordinates unmoved, the energy not increased, result fields of the
+    final state.  Catches: frozen coordinates left in Newton's linear system
+    (they move: tried, 1 of the 8 cases fails, the walls, where frozen
+    coordinates carry force)."""
+    from netfrac.minimize import newton
+
+    net, pos, box, intact, frozen = _system(system)
+    pos0 = pos.copy()
+    e0 = reference.energy(pos, box, net, intact)
+    opts = FireOptions(f_rms=f_rms)
+    res = newton.relax(pos, box, net, intact, opts, newton.NewtonWorkspace(net, frozen))
+    assert res.converged and res.status == 0
+    _check_contract(res, pos0, pos, box, net, intact, frozen, e0, f_rms, f_rms)
