@@ -406,8 +406,8 @@ def test_newton_meets_the_same_contract(system, f_rms):
     contract as FIRE: the criterion met by the reference forces, frozen
     coordinates unmoved, the energy not increased, result fields of the
     final state.  Catches: frozen coordinates left in Newton's linear system
-    (they move: tried, 1 of the 8 cases fails, the walls, where frozen
-    coordinates carry force)."""
+    (they move; tried: the walls case fails, where frozen coordinates
+    carry force)."""
     from netfrac.minimize import newton
 
     net, pos, box, intact, frozen = _system(system)
