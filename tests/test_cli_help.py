@@ -50,6 +50,7 @@ NON_DEFAULT = {
     "active_max_fraction": (["--active-max-fraction", "0.5"], 0.5),
     "backend": (["--backend", "jax"], "jax"),
     "strain_minimizer": (["--strain-minimizer", "newton"], "newton"),
+    "newton_solver": (["--newton-solver", "superlu"], "superlu"),
     "f_rms": (["--f-rms", "2e-5"], 2e-5),
     "max_force_criterion": (["--no-max-force-criterion"], False),
     "variant": (["--variant", "2"], 2),

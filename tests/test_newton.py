@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from netfrac.errors import ParameterError
 from netfrac.mechanics import reference
@@ -88,7 +89,8 @@ def test_hessian_is_the_derivative_of_the_forces(name):
 
 
 @pytest.mark.parametrize("name", ["triangular", "fcc", "walls"])
-def test_newton_meets_the_criterion_at_fires_minimum(name):
+@pytest.mark.parametrize("solver", newton.NEWTON_SOLVERS)
+def test_newton_meets_the_criterion_at_fires_minimum(name, solver):
     """Newton at F_RMS = 1e-10 on a rigid network: the criterion holds in the
     reference forces (frozen coordinates excluded), frozen coordinates do not
     move (bit for bit), the energy does not increase, the result's numbers
@@ -108,12 +110,12 @@ def test_newton_meets_the_criterion_at_fires_minimum(name):
     opts = FireOptions(f_rms=1e-10, max_iter=10_000_000)
     e0 = reference.energy(pos0, box, net, intact)
     pos = pos0.copy()
-    ws = newton.NewtonWorkspace(net, frozen)
+    ws = newton.NewtonWorkspace(net, frozen, solver=solver)
     res = newton.relax(pos, box, net, intact, opts, ws)
     e, rms, fmax = _measured(pos, box, net, intact, frozen)
     assert res.converged and res.status == 0 and res.message == "converged"
     assert ws.stats.fire_fallbacks == 0 and res.iterations <= 12
-    assert ws.stats.factorizations == res.iterations
+    assert ws.stats.factorizations + ws.stats.failed_factorizations == res.iterations
     assert rms <= 1e-10 and fmax <= 1e-10
     assert res.energy == pytest.approx(e, rel=1e-10, abs=1e-14) and res.energy <= e0
     assert res.rms_force == pytest.approx(rms, rel=1e-6, abs=1e-14)
@@ -155,9 +157,10 @@ def _records(net, minimizer, **kw):
     return list(quasistatic(net, opts))
 
 
+@pytest.mark.parametrize("minimizer", ["newton", "polish"])
 @pytest.mark.parametrize("size, occupation, boundary, max_breaks",
                          [(10, 0.8, "periodic", None), (12, 0.75, "affine-walls", 40)])
-def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, boundary, max_breaks):
+def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, boundary, max_breaks, minimizer):
     """Break by break at F_RMS = 1e-10, strain steps relaxed by Newton give
     the same run as FIRE: the same bonds in the same order at the same
     strains, stresses to 1e-8, the same end; and the strain steps did run
@@ -166,7 +169,9 @@ def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, bo
     Catches: ``relax_strain`` falling through to FIRE (the iteration counts
     are FIRE's); Newton relaxing to the default F_RMS instead of the run's
     (``FireOptions()`` for ``fire``: another break sequence or stresses off
-    by more than 1e-8).
+    by more than 1e-8).  ``polish`` (FIRE to 1e-5, Newton on): the same, with
+    fewer iterations than FIRE alone; it catches the polish stage skipped
+    (FIRE's 1e-5 state: stresses off by more than 1e-8).
 
     The walls run is cut at 40 breaks: its 52nd break, in the nearly broken,
     soft network (sigma ~ 9e-4), comes 1e-4 later in strain under Newton
@@ -176,7 +181,7 @@ def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, bo
     net = build_network(NetworkSpec(size=size, occupation=occupation, seed=5, boundary=boundary,
                                     threshold=ThresholdSpec.uniform(0.02, 0.04)))
     fire = _records(net, "fire", max_breaks=max_breaks)
-    newt = _records(net, "newton", max_breaks=max_breaks)
+    newt = _records(net, minimizer, max_breaks=max_breaks)
     assert isinstance(fire[-1], EndRecord) and fire[-1] == newt[-1]
     fb = [r for r in fire if isinstance(r, BreakRecord)]
     nb = [r for r in newt if isinstance(r, BreakRecord)]
@@ -191,7 +196,7 @@ def test_protocol_with_newton_breaks_the_same_bonds_as_fire(size, occupation, bo
     assert [r.strain for r in ns] == pytest.approx([r.strain for r in fs], abs=1e-8)
     fire_its = sum(r.iterations for r in fs)
     newton_its = sum(r.iterations for r in ns)
-    assert newton_its * 20 < fire_its
+    assert newton_its * (20 if minimizer == "newton" else 1.5) < fire_its
 
 
 def test_strain_minimizer_option():
@@ -206,3 +211,113 @@ def test_strain_minimizer_option():
     assert ProtocolOptions.from_dict(ProtocolOptions().to_dict()) == ProtocolOptions()
     with pytest.raises(ParameterError, match="strain-minimizer"):
         ProtocolOptions(strain_minimizer="lbfgs")
+    assert "newton_solver" not in ProtocolOptions(strain_minimizer="newton").to_dict()
+    o = ProtocolOptions(strain_minimizer="polish", newton_solver="superlu")
+    assert o.to_dict()["newton_solver"] == "superlu" and ProtocolOptions.from_dict(o.to_dict()) == o
+    with pytest.raises(ParameterError, match="newton-solver"):
+        ProtocolOptions(newton_solver="umfpack")
+
+
+def test_cholmod_missing_is_one_clear_error(monkeypatch):
+    """Without cvxopt, asking for CHOLMOD is a ParameterError naming
+    ``newton-solver`` and the install command, raised when the options are
+    made (not a traceback mid-run); FIRE-only options do not need it.
+
+    Catches: the availability check dropped (an ImportError from inside the
+    first strain step of a run).
+    """
+    from netfrac.minimize import _sparse
+
+    monkeypatch.setattr(_sparse, "cholmod_available", lambda: False)
+    with pytest.raises(ParameterError, match=r"newton-solver.*netfrac\[newton\]"):
+        ProtocolOptions(strain_minimizer="newton")
+    ProtocolOptions()  # fire: cvxopt not needed
+    ProtocolOptions(strain_minimizer="newton", newton_solver="superlu")
+
+
+@pytest.mark.parametrize("solver", newton.NEWTON_SOLVERS)
+@pytest.mark.parametrize("name", ["triangular", "fcc", "walls"])
+def test_factorization_solves_the_shifted_hessian(name, solver):
+    """The solver over the fixed all-bond pattern solves (H + mu I) x = b for
+    the Hessian assembled independently (COO of the intact bonds, SciPy's
+    ``spsolve``), with broken bonds and frozen coordinates; the pattern is
+    analysed once and refactorized after more bonds break.
+
+    Catches: the upper-triangle entries added to the lower pattern (the
+    off-diagonal blocks doubled); the shift left off the diagonal; a
+    broken bond's stale values kept in the pattern.
+    """
+    from scipy.sparse.linalg import spsolve
+
+    net, pos, box, frozen = _system(name)
+    intact = np.ones(net.N_in, bool)
+    intact[::5] = False
+    ws = newton.NewtonWorkspace(net, frozen, solver=solver)
+    keep = np.ones(pos.size, bool)
+    keep[frozen] = False
+    b = np.random.default_rng(0).standard_normal(int(keep.sum()))
+    mu = 0.05  # makes the (indefinite) Hessian of this strained, noisy state positive definite
+    for breaks in (0, 3):
+        intact[np.flatnonzero(intact)[:breaks]] = False
+        h = newton.hessian(pos, box, net, intact)[keep][:, keep]
+        ref = spsolve((h + mu * sp.identity(h.shape[0], format="csc")).tocsc(), b)
+        sel = np.flatnonzero(intact)
+        ws.solver.factor(ws.pattern.values(newton._block_entries(pos, box, net, sel, ws, True), sel, mu))
+        x = ws.solver.solve(b)
+        assert np.abs(x - ref).max() < 1e-10 * max(1.0, np.abs(ref).max())
+
+
+def test_cholesky_refuses_an_indefinite_matrix():
+    """A shift too small for the negative curvature of a compressed network
+    is refused by CHOLMOD's Cholesky (FactorizationFailed), and Newton raises
+    the shift instead of stepping uphill: it still converges, and counts the
+    refusals.
+
+    Catches: the refusal caught and ignored (the solve of a failed factor:
+    non-finite or uphill steps, FIRE fallback).
+    """
+    from netfrac.minimize._sparse import FactorizationFailed
+
+    # a diluted network compressed by 3 %: the geometric term of its compressed
+    # bonds gives the Hessian negative eigenvalues (about -0.03)
+    net = build_network(NetworkSpec(size=8, occupation=0.8, seed=1))
+    rng = np.random.default_rng(7)
+    pos = np.ascontiguousarray(0.97 * net.positions + 0.01 * rng.standard_normal(net.positions.shape))
+    box = np.ascontiguousarray(0.97 * net.box)
+    intact = np.ones(net.N_in, bool)
+    ws = newton.NewtonWorkspace(net)
+    sel = np.flatnonzero(intact)
+    with pytest.raises(FactorizationFailed):
+        ws.solver.factor(ws.pattern.values(newton._block_entries(pos, box, net, sel, ws, True), sel, 1e-12))
+    ws.shift = 1e-12
+    res = newton.relax(pos, box, net, intact, FireOptions(f_rms=1e-10), ws)
+    assert res.converged and ws.stats.failed_factorizations >= 1 and ws.stats.fire_fallbacks == 0
+
+
+def test_polish_takes_few_newton_steps_after_fire():
+    """``polish`` at F_RMS = 1e-10 on a rigid network: FIRE to 1e-5, then
+    Newton converges quadratically (at most 4 factorizations, no fallback)
+    to the criterion, at FIRE's own 1e-10 minimum; a criterion looser than
+    1e-5 is FIRE alone (no factorization).
+
+    Catches: the Newton stage run to the loose tolerance (the criterion
+    fails); the stages swapped (Newton from the strained start: more than
+    4 factorizations).
+    """
+    net, pos0, box, frozen = _system("triangular")
+    intact = np.ones(net.N_in, bool)
+    opts = FireOptions(f_rms=1e-10, max_iter=10_000_000)
+    pos = pos0.copy()
+    ws = newton.NewtonWorkspace(net, frozen)
+    res = newton.polish(pos, box, net, intact, opts, ws)
+    _, rms, fmax = _measured(pos, box, net, intact, frozen)
+    assert res.converged and rms <= 1e-10 and fmax <= 1e-10
+    assert 1 <= ws.stats.factorizations <= 4 and ws.stats.fire_fallbacks == 0
+    ref = pos0.copy()
+    fire_relax(ref, box, net, intact, opts, Workspace(net, frozen))
+    d = pos - ref
+    assert np.abs(d - d.mean(axis=0)).max() < 1e-8
+    loose = pos0.copy()
+    before = ws.stats.factorizations
+    assert newton.polish(loose, box, net, intact, FireOptions(f_rms=1e-4), ws).converged
+    assert ws.stats.factorizations == before

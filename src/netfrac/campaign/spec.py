@@ -45,7 +45,7 @@ and all, under canonical names: a changed default gives new ids instead of
 new physics behind old ones.  A netfrac that changes what an id covers
 bumps :data:`ID_SCHEMA`; ``netfrac campaign migrate`` renames an existing
 campaign folder's files to the current ids (:mod:`netfrac.campaign.migrate`).
-Options added after schema 2 (``strain_minimizer``, ``backend``) enter the
+Options added after schema 2 (``strain_minimizer``, ``backend``, ``newton_solver``) enter the
 hash only when they differ from their default
 (:meth:`netfrac.protocol.ProtocolOptions.to_dict` leaves them out there), so
 adding them kept every id; the rule that comes with it: such a default may

@@ -11,16 +11,21 @@ the transverse directions).  The energy Hessian gets +K on the (i, i) and
 bonds at once (vectorized NumPy, COO -> CSC), with the frozen coordinates and
 the coordinates of nodes without intact bonds removed.
 
-Each step solves (H + mu I) p = F with SciPy's SuperLU (:func:`splu`), where
-the Levenberg-Marquardt shift mu = lam |F|_max regularizes what has no
-stiffness (translations, dangling parts, floppy modes held only at higher
-order): its step along a zero mode is bounded by 1 / lam, and near the
-minimum mu -> 0 keeps the convergence quadratic.  lam shrinks after a full
-step and grows after a step the line search had to shorten or when the
-shifted matrix is singular or gives no descent direction.  The step is
-globalized by a backtracking (Armijo) line search on the energy; the energy
-change is computed bond by bond from the step itself (no cancellation of two
-large totals), so the line search stays meaningful at F_RMS = 1e-10.
+Each step solves (H + mu I) p = F by a sparse factorization
+(:mod:`netfrac.minimize._sparse`: CHOLMOD's supernodal Cholesky from the
+``cvxopt`` wheel, or SciPy's SuperLU), over a pattern that holds every bond
+so that its ordering and symbolic analysis are done once per network.  The
+Levenberg-Marquardt shift mu (absolute, in units of the spring constant
+1 / l0) regularizes what has no stiffness (translations, dangling parts,
+floppy modes held only at higher order) and what has negative curvature (the
+geometric term of compressed bonds): a failed factorization (not positive
+definite) or a step the line search had to cut below 1/4 raises it tenfold, a
+full step lowers it tenfold, down to 1e-12, so that near a minimum the
+convergence is quadratic; the shift a relaxation needed first is where the
+next one starts.  The step is globalized by a backtracking (Armijo) line
+search on the energy; the energy change is computed bond by bond from the
+step itself (no cancellation of two large totals), so the line search stays
+meaningful at F_RMS = 1e-10.
 
 Converged by FIRE's criterion (:class:`~netfrac.minimize.FireOptions`:
 ``f_rms``, ``max_force_criterion``; RMS over all nodes, forces on frozen
@@ -29,9 +34,10 @@ steps, FIRE finishes the relaxation from where Newton stopped (counted in
 :class:`NewtonStats`), so the result always meets the same criterion as a
 FIRE relaxation.
 
-No faster sparse Cholesky is used: scikit-sparse (CHOLMOD) is published as
-a source distribution only and needs the SuiteSparse headers and libraries
-of the system; pypardiso needs the MKL wheel.  Neither is a dependency.
+:func:`polish` is FIRE to a loose tolerance (:data:`POLISH_FROM`) followed
+by a few Newton steps to the criterion: where the network is rigid the
+FIRE state is in Newton's quadratic basin, and two factorizations replace
+the hundreds of FIRE iterations each further decade of F_RMS costs.
 """
 
 from __future__ import annotations
@@ -41,17 +47,23 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from .._checks import check_state
 from ..mechanics import _kernels
 from . import _fire
+from ._sparse import NEWTON_SOLVERS, FactorizationFailed, HessianPattern, check_solver, make_solver
 from .fire import FireOptions, RelaxResult, Workspace, relax as fire_relax
 
 #: default cap on Newton steps before FIRE takes over
 MAX_STEPS = 60
-_LAM_MIN = 1e-6
-_LAM_MAX = 1e8
+#: :func:`polish`: FIRE relaxes to this F_RMS (or to the criterion, if looser) before Newton
+POLISH_FROM = 1e-5
+#: :func:`polish`: Newton steps before FIRE finishes instead
+POLISH_STEPS = 8
+#: the Levenberg-Marquardt shift: where the first relaxation starts, its floor and its ceiling
+SHIFT_START = 1e-6
+SHIFT_MIN = 1e-12
+SHIFT_MAX = 1e4
 
 
 @dataclass
@@ -63,6 +75,7 @@ class NewtonStats:
     factorizations: int = 0
     solves: int = 0
     energy_evaluations: int = 0
+    failed_factorizations: int = 0
     fire_fallbacks: int = 0
     fire_iterations: int = 0
     seconds_factorizing: float = 0.0
@@ -71,9 +84,16 @@ class NewtonStats:
 class NewtonWorkspace:
     """What Newton reuses across relaxations of one network: the FIRE
     :class:`Workspace` (frozen coordinates, used by the fallback), the COO
-    index pattern of every bond's four d x d blocks, and the counters."""
+    index pattern of every bond's four d x d blocks, the factorization
+    (``solver``: one of :data:`NEWTON_SOLVERS`; its symbolic analysis is
+    built on first use and kept), the shift to start from, and the counters."""
 
-    def __init__(self, network, frozen_dofs=None, workspace: Workspace | None = None):
+    def __init__(self, network, frozen_dofs=None, workspace: Workspace | None = None,
+                 solver: str = "cholmod"):
+        check_solver(solver)
+        self.solver_name = solver
+        self._solver = None
+        self.shift = SHIFT_START
         self.network = network
         self.fire = workspace if workspace is not None else Workspace(network, frozen_dofs)
         if self.fire.network is not network:
@@ -94,6 +114,16 @@ class NewtonWorkspace:
         self.sign = np.array([1.0, 1.0, -1.0, -1.0])
         self.shifts = network.shifts.astype(np.float64)
         self.stats = NewtonStats()
+
+    @property
+    def solver(self):
+        """The factorization over every bond's pattern (built once, on first use)."""
+        if self._solver is None:
+            t0 = time.perf_counter()
+            self.pattern = HessianPattern(self.rows, self.cols, ~self.frozen)
+            self._solver = make_solver(self.solver_name, self.pattern)
+            self.stats.seconds_factorizing += time.perf_counter() - t0
+        return self._solver
 
 
 def bond_vectors(positions, box, network, sel):
@@ -126,17 +156,6 @@ def hessian(positions, box, network, intact, ws: NewtonWorkspace | None = None, 
                          shape=(ws.n_dofs, ws.n_dofs)).tocsr()
 
 
-def _free_dofs(network, intact, ws):
-    """Coordinates Newton moves: not frozen, on a node with an intact bond."""
-    d = network.dim
-    has_bond = np.zeros(network.n_nodes, bool)
-    b = network.bonds[intact]
-    has_bond[b[:, 0]] = True
-    has_bond[b[:, 1]] = True
-    free = np.repeat(has_bond, d) & ~ws.frozen
-    return free
-
-
 def _energy_change(positions, box, network, sel, step, alpha):
     """E(x + alpha step) - E(x), bond by bond without cancellation of totals."""
     b = network.bonds[sel]
@@ -159,63 +178,71 @@ def _measure(positions, box, network, intact, ws, forces):
     return float(e), float(np.sqrt(node2.sum() / n)), float(np.sqrt(node2.max(initial=0.0)))
 
 
+def _block_entries(positions, box, network, sel, ws, geometric):
+    k = bond_blocks(bond_vectors(positions, box, network, sel), network.rest_length[sel], geometric)
+    return (ws.sign[None, :, None, None] * k[:, None, :, :]).reshape(len(sel), -1)
+
+
 def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
           workspace: NewtonWorkspace | None = None, *, max_steps: int = MAX_STEPS,
           geometric: bool = True) -> RelaxResult:
     """Minimize the energy with damped, shifted Newton steps; ``positions``
     are updated in place.  Same contract and result type as
     :func:`netfrac.minimize.fire.relax`; ``result.iterations`` counts Newton
-    steps (one factorization each) plus the iterations of a FIRE fallback.
-    ``geometric=False`` drops the Hessian's tension term (for tests)."""
+    steps (each one factorization, or more where the shift had to rise) plus
+    the iterations of a FIRE fallback.  ``geometric=False`` drops the
+    Hessian's tension term (for tests)."""
     check_state(positions, box, network, intact)
     ws = workspace if workspace is not None else NewtonWorkspace(network)
     if ws.network is not network:
         raise ValueError("workspace: built for another Network object")
+    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
+        raise ValueError(f"max_steps: must be a non-negative integer (got {max_steps!r})")
     st = ws.stats
     st.relaxations += 1
     tol = float(options.f_rms)
     use_max = bool(options.max_force_criterion)
     forces = ws.fire.forces
     sel = np.flatnonzero(intact)
-    free = _free_dofs(network, intact, ws)
-    index = np.full(ws.n_dofs, -1, np.int64)
-    index[free] = np.arange(int(free.sum()))
-    n_free = int(free.sum())
+    solver = ws.solver
+    keep = ws.pattern.keep
     x = positions.reshape(-1)
     e, rms, fmax = _measure(positions, box, network, intact, ws, forces)
-    lam = 1.0
+    mu = ws.shift
+    first = True
     steps = 0
     while True:
         if not (np.isfinite(e) and np.isfinite(rms)):
             return RelaxResult(False, _fire.NOT_FINITE, "forces became non-finite", steps, e, rms, fmax)
         if rms <= tol and (fmax <= tol or not use_max):
             return RelaxResult(True, _fire.CONVERGED, "converged", steps, e, rms, fmax)
-        if steps >= max_steps or lam > _LAM_MAX:
+        if steps >= max_steps or mu > SHIFT_MAX:
             break
         steps += 1
         st.steps += 1
-        g = forces.reshape(-1)[free]
-        h = hessian(positions, box, network, intact, ws, geometric=geometric)
-        h = h[free][:, free].tocsc() if n_free < ws.n_dofs else h.tocsc()
-        mu = lam * max(fmax, 1e-14)
+        g = forces.reshape(-1)[keep]
         t0 = time.perf_counter()
         try:
-            lu = splu(h + mu * sp.identity(n_free, format="csc"), permc_spec="MMD_AT_PLUS_A",
-                      diag_pivot_thresh=0.1, options={"SymmetricMode": True})
-        except RuntimeError:  # exactly singular
+            blocks = _block_entries(positions, box, network, sel, ws, geometric)
+            solver.factor(ws.pattern.values(blocks, sel, mu))
+            st.factorizations += 1
+            p_free = solver.solve(g)
+        except FactorizationFailed:
+            st.failed_factorizations += 1
             st.seconds_factorizing += time.perf_counter() - t0
-            lam *= 16
+            mu *= 10
             continue
-        st.factorizations += 1
-        p_free = lu.solve(g)
         st.seconds_factorizing += time.perf_counter() - t0
         st.solves += 1
         slope = float(g @ p_free)  # -dE/dalpha at alpha = 0
         if not (np.isfinite(slope) and slope > 0):
-            lam *= 16
+            mu *= 10
             continue
+        if first:
+            ws.shift = mu  # the shift this relaxation needed: where the next one starts
+            first = False
         step = np.zeros(ws.n_dofs)
-        step[free] = p_free
+        step[keep] = p_free
         step = step.reshape(positions.shape)
         alpha = 1.0
         accepted = False
@@ -227,14 +254,40 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
                 break
             alpha *= 0.5
         if not accepted:
-            lam *= 16
+            mu *= 10
             continue
         x += alpha * step.reshape(-1)
         e, rms, fmax = _measure(positions, box, network, intact, ws, forces)
-        lam = max(lam / 4, _LAM_MIN) if alpha == 1.0 else min(lam * 4, _LAM_MAX * 2)
+        if alpha == 1.0:
+            mu = max(mu / 10, SHIFT_MIN)
+        elif alpha < 0.25:
+            mu *= 10
     # FIRE finishes what Newton did not
     st.fire_fallbacks += 1
     res = fire_relax(positions, box, network, intact, options, ws.fire)
     st.fire_iterations += res.iterations
     return RelaxResult(res.converged, res.status, res.message, steps + res.iterations, res.energy,
                        res.rms_force, res.max_force)
+
+
+def polish(positions, box, network, intact, options: FireOptions = FireOptions(),
+           workspace: NewtonWorkspace | None = None, *, relax_fire=None) -> RelaxResult:
+    """FIRE to F_RMS = :data:`POLISH_FROM` (the criterion itself where that is
+    looser), then at most :data:`POLISH_STEPS` Newton steps to ``options``'
+    criterion, FIRE finishing where Newton stalls.  ``relax_fire(positions,
+    options)``, when given, is the FIRE that runs the first stage (the
+    protocol passes its backend's); ``result.iterations`` sums both stages."""
+    ws = workspace if workspace is not None else NewtonWorkspace(network)
+    if options.f_rms >= POLISH_FROM:
+        loose = options
+    else:
+        loose = FireOptions(**{**options.to_dict(), "f_rms": POLISH_FROM})
+    if relax_fire is None:
+        first = fire_relax(positions, box, network, intact, loose, ws.fire)
+    else:
+        first = relax_fire(positions, loose)
+    if not first.converged or loose is options:
+        return first
+    res = relax(positions, box, network, intact, options, ws, max_steps=POLISH_STEPS)
+    return RelaxResult(res.converged, res.status, res.message, first.iterations + res.iterations,
+                       res.energy, res.rms_force, res.max_force)

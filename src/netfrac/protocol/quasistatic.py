@@ -23,6 +23,7 @@ from ..mechanics import bond_ratio, max_ratio
 from ..minimize import FireOptions, relax
 from ..minimize.active import ActiveRegion, ActiveRegionOptions
 from ..minimize.backend import BACKENDS, make_backend
+from ..minimize._sparse import NEWTON_SOLVERS, check_solver
 from ..minimize.fire import FireParams, RelaxResult, Workspace
 from .connectivity import LocalRejoin
 from .loading import LOADINGS, make_loading
@@ -31,7 +32,7 @@ from .records import BreakRecord, EndRecord, StepRecord
 from .onset import ONSETS, STEP_SLACK as _STEP_SLACK, make_onset
 
 PREDICTORS = ("secant", "affine")
-STRAIN_MINIMIZERS = ("fire", "newton")
+STRAIN_MINIMIZERS = ("fire", "newton", "polish")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,9 +73,11 @@ class ProtocolOptions:
         "the last non-affine displacement, scaled to the new step (reset by every break).  Both relax to "
         "the same F_RMS; only the iteration count differs.")})
     strain_minimizer: str = field(default="fire", metadata={"choices": STRAIN_MINIMIZERS, "help": (
-        "Minimizer of the relaxation after each strain increment (rejected tries included): 'fire', or "
-        "'newton' (exact spring Hessian, SuperLU, Levenberg-Marquardt shift, line search; same F_RMS "
-        "criterion; FIRE finishes if it stalls).  The relaxation at rest and after breaks stays FIRE.")})
+        "Minimizer of the relaxation after each strain increment (rejected tries included): 'fire'; "
+        "'newton' (exact spring Hessian, sparse Cholesky, Levenberg-Marquardt shift, line search; "
+        "FIRE finishes if it stalls); or 'polish' (FIRE to F_RMS = 1e-5, then up to 8 Newton steps "
+        "to the criterion: for tolerances tighter than 1e-5 on rigid networks).  All meet the same "
+        "F_RMS criterion.  The relaxation at rest and after breaks stays FIRE.")})
     loading: str = field(default="uniaxial", metadata={"choices": LOADINGS, "help": (
         "'uniaxial' (along y) or 'shear' (simple shear of the periodic box, stress sigma_xy); the "
         "network's boundary picks the variant (docs/model.md §3).")})
@@ -94,6 +97,9 @@ class ProtocolOptions:
         "one).  The protocol, records and files are the same; results agree to rounding, not bit for "
         "bit, so a non-default backend is part of the run id.  The active region and Newton strain "
         "steps stay on the CPU.")})
+    newton_solver: str = field(default="cholmod", metadata={"choices": NEWTON_SOLVERS, "help": (
+        "Sparse factorization of the Newton steps ('newton', 'polish'): 'cholmod' (CHOLMOD from "
+        "cvxopt: pip install 'netfrac[newton]') or 'superlu' (SciPy, always there, 5-20x slower).")})
     fire: FireOptions = field(default_factory=FireOptions, metadata={"help": "Minimizer options, F_RMS included."})
 
     def __post_init__(self):
@@ -123,6 +129,8 @@ class ProtocolOptions:
             raise ParameterError("max-breaks", f"must be a positive integer (got {self.max_breaks})")
         if isinstance(self.active_radius, bool) or int(self.active_radius) != self.active_radius or self.active_radius < 0:
             raise ParameterError("active-radius", f"must be a non-negative integer (got {self.active_radius})")
+        if self.strain_minimizer != "fire" or self.newton_solver not in NEWTON_SOLVERS:
+            check_solver(self.newton_solver)  # cvxopt's presence matters only where Newton runs
         if self.backend not in BACKENDS:
             raise ParameterError("backend", f"must be one of {BACKENDS} (got {self.backend!r})")
         # the region's other options are checked even while it is off
@@ -143,6 +151,8 @@ class ProtocolOptions:
         d["fire"] = self.fire.to_dict()
         if d["strain_minimizer"] == "fire":
             del d["strain_minimizer"]  # the default leaves run ids and stored options as they were
+        if d["newton_solver"] == "cholmod":
+            del d["newton_solver"]  # likewise (and it only matters off the default strain minimizer)
         if d["backend"] == "cpu":
             # the default engine leaves run ids and stored options as they were
             del d["backend"]
@@ -300,13 +310,19 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     def relax_strain() -> RelaxResult:
         """The relaxation after a strain increment: ``opts.strain_minimizer``."""
         nonlocal newton_ws
-        if opts.strain_minimizer != "newton":
+        if opts.strain_minimizer == "fire":
             return do_relax()
         from ..minimize import newton
 
         if newton_ws is None:
-            newton_ws = newton.NewtonWorkspace(network, loading.frozen_dofs)
-        res = newton.relax(st.positions, st.box, network, st.intact, fire, newton_ws)
+            newton_ws = newton.NewtonWorkspace(network, loading.frozen_dofs, solver=opts.newton_solver)
+        if opts.strain_minimizer == "newton":
+            res = newton.relax(st.positions, st.box, network, st.intact, fire, newton_ws)
+        else:
+            res = newton.polish(
+                st.positions, st.box, network, st.intact, fire, newton_ws,
+                relax_fire=lambda pos, loose: engine.relax(pos, st.box, network, st.intact,
+                                                           FireParams.from_options(loose), ws))
         st.relaxations += 1
         st.iterations += res.iterations
         return res
