@@ -278,3 +278,40 @@ def test_affine_state_of_a_bravais_lattice_is_relaxed_with_the_analytic_energy(l
         assert np.array_equal(relaxed, pos)
         assert res.energy == pytest.approx(expected_energy, rel=1e-10)
         assert res.max_force < 1e-11
+
+
+@pytest.mark.parametrize("lattice, L", [("triangular", 6), ("fcc", 2), ("chains", 4)])
+def test_bond_summary_is_the_separate_passes_bit_for_bit(lattice, L, make_chains):
+    """The fused pass the protocol reads after every relaxation
+    (:func:`mechanics.bond_summary`) gives exactly (==, not approx) the
+    stress of :func:`stress_tensor`, the triple of :func:`max_ratio` and the
+    energy and forces of :func:`energy_forces`, in 2D and 3D on a noisy
+    stretched state with broken bonds, and on two identical stretched chains
+    whose bonds tie exactly (lowest index wins); and matches the NumPy
+    references.  Without forces it leaves no energy (nan).
+
+    Catches: ``>=`` for ``>`` in the fused argmax (the last of the tied
+    bonds: fails the chains); the virial's xy term summed as c * rx * rx
+    (stress off); the forces not zeroed at the start (7s left in them).
+    """
+    if lattice == "chains":
+        net = make_chains([2.0, 7.0], L, 0.05)
+        pos = np.ascontiguousarray(net.positions * [1.0, 1.1])
+        box = net.box.copy()
+        box[1, 1] *= 1.1
+        intact = np.ones(net.N_in, bool)
+        s = mechanics.bond_strains(pos, box, net, intact)
+        assert np.count_nonzero(s == s.max()) >= 2
+    else:
+        net = build_network(NetworkSpec(lattice=lattice, size=L, occupation=1.0, seed=3))
+        pos, box, intact = _random_state(net, 5)
+    forces = np.full_like(pos, 7.0)
+    s = mechanics.bond_summary(pos, box, net, intact, forces)
+    e, f = mechanics.energy_forces(pos, box, net, intact)
+    assert np.array_equal(s.stress, mechanics.stress_tensor(pos, box, net, intact))
+    assert (s.bond, s.r_max, s.n_over) == mechanics.max_ratio(pos, box, net, intact)
+    assert s.energy == e and np.array_equal(forces, f)
+    assert (s.bond, s.n_over) == reference.max_ratio(pos, box, net, intact)[::2]
+    np.testing.assert_allclose(s.stress, reference.stress_tensor(pos, box, net, intact), rtol=1e-12, atol=1e-15)
+    bare = mechanics.bond_summary(pos, box, net, intact)
+    assert np.isnan(bare.energy) and np.array_equal(bare.stress, s.stress) and bare.bond == s.bond

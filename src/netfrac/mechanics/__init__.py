@@ -1,6 +1,8 @@
 """Energy, forces and stress of a spring network (docs/model.md §2)."""
 
 from .springs import (
+    BondSummary,
+    bond_summary,
     bond_ratio,
     bond_strains,
     energy,
@@ -10,4 +12,4 @@ from .springs import (
     stress_tensor,
 )
 
-__all__ = ["bond_ratio", "bond_strains", "energy", "energy_forces", "max_ratio", "stress", "stress_tensor"]
+__all__ = ["BondSummary", "bond_summary", "bond_ratio", "bond_strains", "energy", "energy_forces", "max_ratio", "stress", "stress_tensor"]

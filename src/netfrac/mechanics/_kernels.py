@@ -199,3 +199,60 @@ def max_ratio(positions, box, bonds, shifts, rest_length, threshold, intact):
             rmax = ratio
             best = b
     return best, rmax, n_over
+
+
+@kernel
+def bond_pass(positions, box, bonds, shifts, rest_length, threshold, intact, forces, with_forces, w):
+    """One pass for what the protocol reads after every relaxation: the
+    virial sum of :func:`virial_sum` into ``w`` (3 x 3), the top ratio of
+    :func:`max_ratio` (same order, same tie rule: results are bit-identical
+    to the separate kernels), and with ``with_forces`` the energy and forces
+    of :func:`energy_forces`.  Returns ``(energy, bond, r_max, n_over)``
+    (energy 0 without forces)."""
+    n, d = positions.shape
+    three = d == 3
+    if with_forces:
+        for a in range(n):
+            for k in range(d):
+                forces[a, k] = 0.0
+    for a in range(3):
+        for k in range(3):
+            w[a, k] = 0.0
+    energy = 0.0
+    best = -1
+    rmax = -np.inf
+    n_over = 0
+    for b in range(bonds.shape[0]):
+        if not intact[b]:
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        rx, ry, rz = bond_vector(positions, box, shifts, b, i, j, three)
+        l = np.sqrt(rx * rx + ry * ry + rz * rz)
+        l0 = rest_length[b]
+        ratio = (l - l0) / l0 / threshold[b]
+        if ratio > 1.0:
+            n_over += 1
+        if ratio > rmax:
+            rmax = ratio
+            best = b
+        c = spring_tension(l, l0) / l
+        w[0, 0] += c * rx * rx
+        w[0, 1] += c * rx * ry
+        w[0, 2] += c * rx * rz
+        w[1, 1] += c * ry * ry
+        w[1, 2] += c * ry * rz
+        w[2, 2] += c * rz * rz
+        if with_forces:
+            energy += spring_energy(l, l0)
+            forces[i, 0] += c * rx
+            forces[i, 1] += c * ry
+            forces[j, 0] -= c * rx
+            forces[j, 1] -= c * ry
+            if three:
+                forces[i, 2] += c * rz
+                forces[j, 2] -= c * rz
+    w[1, 0] = w[0, 1]
+    w[2, 0] = w[0, 2]
+    w[2, 1] = w[1, 2]
+    return energy, best, rmax, n_over

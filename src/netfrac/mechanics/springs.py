@@ -24,6 +24,9 @@ the argument; the kernels themselves do no bounds checks.
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
 from .._checks import F64, check_array, check_bond, check_state
@@ -91,6 +94,42 @@ def max_ratio(positions, box, network, intact) -> tuple[int, float, int]:
         positions, box, network.bonds, network.shifts, network.rest_length, network.threshold, intact
     )
     return int(b), float(r), int(n)
+
+
+class BondSummary(NamedTuple):
+    """What :func:`bond_summary` reads in one pass over the bonds."""
+
+    #: elastic energy H (nan when no forces were asked for)
+    energy: float
+    #: (d, d) stress in the paper's convention, as :func:`stress_tensor`
+    stress: np.ndarray
+    #: :func:`max_ratio`'s triple: the top bond (lowest index on ties), its r, the count with r > 1
+    bond: int
+    r_max: float
+    n_over: int
+
+
+def bond_summary(positions, box, network, intact, forces=None) -> BondSummary:
+    """:func:`stress_tensor` and :func:`max_ratio` (and, into ``forces`` when
+    given, :func:`energy_forces`) from one pass over the bonds: the protocol
+    reads all three after every relaxation, and at L = 1024 separate passes
+    cost a noticeable part of a break relaxed in an active region.  The
+    numbers are bit-identical to the separate functions'."""
+    check_state(positions, box, network, intact)
+    with_forces = forces is not None
+    if with_forces:
+        check_array("forces", forces, positions.shape, F64)
+    else:
+        forces = _NO_FORCES
+    w = np.empty((3, 3))
+    e, b, r, n = _kernels.bond_pass(positions, box, network.bonds, network.shifts, network.rest_length,
+                                    network.threshold, intact, forces, with_forces, w)
+    d = box.shape[0]
+    sigma = w[:d, :d] / (d * abs(np.linalg.det(box)))
+    return BondSummary(float(e) if with_forces else math.nan, sigma, int(b), float(r), int(n))
+
+
+_NO_FORCES = np.zeros((0, 3))
 
 
 def bond_ratio(positions, box, network, bond: int) -> float:

@@ -44,7 +44,7 @@ import numpy as np
 
 from .._checks import check_bond, check_state
 from ..errors import ParameterError
-from ..mechanics import energy_forces
+from ..mechanics import bond_summary
 from . import _active, _fire
 from .fire import FireOptions, FireParams, RelaxResult, Workspace, relax, _MESSAGES
 
@@ -175,14 +175,16 @@ class ActiveRegion:
             iterations += it
             if status != _fire.CONVERGED:
                 break
-            e, _ = energy_forces(positions, box, net, intact, forces)
+            # the global check reads the stress and the top ratio in the same pass
+            summary = bond_summary(positions, box, net, intact, forces)
+            e = summary.energy
             forces.reshape(-1)[self.workspace.frozen_dofs] = 0.0
             f2 = np.einsum("ij,ij->i", forces, forces)
             rms2 = f2.sum() / n
             fmax2 = f2.max()
             if rms2 <= tol2 and fmax2 <= far2:
                 result = RelaxResult(True, _fire.CONVERGED, _MESSAGES[_fire.CONVERGED], iterations, e,
-                                     math.sqrt(rms2), math.sqrt(fmax2))
+                                     math.sqrt(rms2), math.sqrt(fmax2), summary)
                 break
             failing = np.flatnonzero(f2 > far2)
             if failing.size == 0:  # only the RMS test failed: grow where F_RMS is exceeded

@@ -65,6 +65,13 @@ class Backend(abc.ABC):
         on ties), its ratio, and the count with r > 1; ``(-1, -inf, 0)`` when
         no bond is intact."""
 
+    def stress_and_max_ratio(self, positions, box, network, intact) -> tuple[np.ndarray, int, float, int]:
+        """``(stress, bond, r_max, n_over)``: :meth:`stress_tensor` and
+        :meth:`max_ratio` of one state, which the protocol reads after every
+        relaxation; a backend may compute both in one pass."""
+        return (self.stress_tensor(positions, box, network, intact),
+                *self.max_ratio(positions, box, network, intact))
+
 
 class CpuBackend(Backend):
     """The Numba engine (:mod:`netfrac.minimize._fire`, :mod:`netfrac.mechanics`)."""
@@ -88,6 +95,10 @@ class CpuBackend(Backend):
 
     def max_ratio(self, positions, box, network, intact):
         return mechanics.max_ratio(positions, box, network, intact)
+
+    def stress_and_max_ratio(self, positions, box, network, intact):
+        s = mechanics.bond_summary(positions, box, network, intact)
+        return s.stress, s.bond, s.r_max, s.n_over
 
 
 def _import_jax(name: str):

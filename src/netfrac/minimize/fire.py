@@ -157,6 +157,9 @@ class RelaxResult:
     energy: float
     rms_force: float
     max_force: float
+    #: the final state's :class:`netfrac.mechanics.BondSummary` where the
+    #: minimizer's last check read it anyway (the active region), else None
+    summary: object = field(default=None, compare=False, repr=False)
 
 
 def largest_hessian_eigenvalue(positions, box, network, intact, *, iterations: int = 40, seed: int = 0) -> float:

@@ -69,11 +69,15 @@ class Loading:
         wall area (divided by d in the paper's convention), whereas the box
         volume would report it low by h / L_y = (L - 1) / L.
         """
-        sigma = stress_tensor(positions, box, self.network, intact)
+        return self.carried(stress_tensor(positions, box, self.network, intact), positions, box)
+
+    def carried(self, sigma: np.ndarray, positions: np.ndarray, box: np.ndarray) -> np.ndarray:
+        """``sigma`` (box-volume normalized, as :func:`netfrac.mechanics.stress_tensor`
+        returns it) renormalized to the volume :meth:`stress_tensor` uses."""
         if self.network.boundary == "affine-walls":
             bottom, top = self.network.walls
             h = float(positions[top[0], LOAD_AXIS] - positions[bottom[0], LOAD_AXIS])
-            sigma *= float(box[LOAD_AXIS, LOAD_AXIS]) / h
+            sigma = sigma * (float(box[LOAD_AXIS, LOAD_AXIS]) / h)
         return sigma
 
     def spans(self, intact: np.ndarray) -> bool:

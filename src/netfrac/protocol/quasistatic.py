@@ -305,6 +305,16 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
     def sigma() -> float:
         return float(loading.stress_tensor(st.positions, st.box, st.intact)[a, b])
 
+    def measure(res: RelaxResult | None = None) -> tuple[float, int, float, int]:
+        """``(sigma, bond, r_max, n_over)`` of the relaxed state: the stress and
+        the top ratio, from one pass (or from the relaxation's own last check)."""
+        if res is not None and res.summary is not None:
+            s = res.summary
+            stress, top, r, n = s.stress, s.bond, s.r_max, s.n_over
+        else:
+            stress, top, r, n = engine.stress_and_max_ratio(st.positions, st.box, network, st.intact)
+        return float(loading.carried(stress, st.positions, st.box)[a, b]), top, r, n
+
     newton_ws = None
 
     def relax_strain() -> RelaxResult:
@@ -384,10 +394,9 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 # the non-affine displacement of this step, for the next one
                 st.secant = st.positions - affine_start
                 st.secant_step = d_eps
-            best, r_max, n_over = engine.max_ratio(st.positions, st.box, network, st.intact)
+            s, best, r_max, n_over = measure(res)
             if n_over == 0:
                 st.strain = new_strain
-                s = sigma()
                 st.note_relaxed(s)
                 record = StepRecord(st.strain, s, s, res.energy, st.n_broken, res.iterations,
                                     st.n_rejected, st.rejected_iterations)
@@ -405,7 +414,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             # accept the strain; avalanche at fixed strain, one bond at a time
             st.strain = new_strain
             st.step_iterations = res.iterations
-            st.stress_pre = sigma()
+            st.stress_pre = s
             st.note_relaxed(st.stress_pre)
             st.stress_now = st.stress_pre
             st.energy_now = res.energy
@@ -424,7 +433,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
                 st.iterations += res.iterations
             else:
                 res = do_relax()
-            stress_after = sigma()
+            stress_after, next_best, next_r_max, next_n_over = measure(res)
             if res.converged:
                 st.note_relaxed(stress_after)
             record = BreakRecord(st.strain, best, r_max, st.stress_now, stress_after, res.iterations, st.n_broken)
@@ -441,7 +450,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
             yield record
             if st.pending_end is not None:
                 break
-            best, r_max, n_over = engine.max_ratio(st.positions, st.box, network, st.intact)
+            best, r_max, n_over = next_best, next_r_max, next_n_over
         # likewise at the step record that closes the avalanche
         onset.avalanche()
         st.secant = None
