@@ -1,7 +1,13 @@
-"""Active-region against global relaxation after breaks: the statistical
-comparison of issue 3, from the two committed campaign tables.
+"""Paired ensembles of two engines: the statistical comparison of issue 3
+(active region against global relaxation after breaks) and of issue 16
+(Newton against FIRE after strain increments), from committed campaign tables.
 
     python docs/validation/active_compare.py > docs/validation/active/compare.md
+    python docs/validation/active_compare.py newton32_fire:newton32_newton newton64_fire:newton64_newton \
+        > docs/validation/newton/compare.md
+
+With no arguments it compares the active-region pairs; ``A:B`` compares
+campaign A (the reference engine) with campaign B.
 
 active_global.toml and active_region.toml (L = 64), and active128_global.toml
 and active128_region.toml (L = 128), share their campaign seeds, so run k of
@@ -15,6 +21,7 @@ and the compute time of both campaigns.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,19 +45,23 @@ def load(name):
 PAIRS = (("active_global", "active_region"), ("active128_global", "active128_region"))
 
 
-def main():
-    for global_name, region_name in PAIRS:
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    pairs = [tuple(arg.split(":")) for arg in argv] if argv else PAIRS
+    labels = ("global", "active region") if not argv else ("reference", "other")
+    for global_name, region_name in pairs:
         if (HERE / global_name / "runs.parquet").is_file() and (HERE / region_name / "runs.parquet").is_file():
             print(f"## {global_name} against {region_name}\n")
-            compare(load(global_name), load(region_name))
+            compare(load(global_name), load(region_name), labels if not argv else (global_name, region_name))
             print()
 
 
-def compare(g, a):
+def compare(g, a, labels=("global", "active region")):
     keys = sorted(set(g) & set(a))
     assert all(g[k]["seed"] == a[k]["seed"] for k in keys), "paired runs must share their seeds"
     points = sorted({k[:2] for k in keys})
-    print("| L | p | observable | global (mean ± s.e.) | active region (mean ± s.e.) | KS p | Mann-Whitney p | paired Wilcoxon p |")
+    print(f"| L | p | observable | {labels[0]} (mean ± s.e.) | {labels[1]} (mean ± s.e.) | KS p | Mann-Whitney p "
+          "| paired Wilcoxon p |")
     print("|---|---|---|---|---|---|---|---|")
     pvals = []
     for L, p in points:
@@ -75,8 +86,8 @@ def compare(g, a):
           f"(Bonferroni threshold at 5 %: {0.05 / n_tests:.4f}); "
           f"{sum(q < 0.05 for q in pvals)} below 0.05 (expected by chance: {0.05 * n_tests:.1f}).")
     print()
-    print("| L | p | runs | global: wall s (sum) | active: wall s (sum) | time ratio | global: FIRE iterations "
-          "| active: FIRE iterations | breaks relaxed locally |")
+    print(f"| L | p | runs | {labels[0]}: wall s (sum) | {labels[1]}: wall s (sum) | time ratio "
+          f"| {labels[0]}: iterations | {labels[1]}: iterations | breaks relaxed locally |")
     print("|---|---|---|---|---|---|---|---|---|")
     for L, p in points:
         ks = [k for k in keys if k[:2] == (L, p)]
