@@ -83,7 +83,7 @@ def test_protocol_options_backend_field():
 
 class CountingBackend(CpuBackend):
     def __init__(self):
-        self.calls = {"relax": 0, "max_ratio": 0}
+        self.calls = {"relax": 0, "max_ratio": 0, "stress_and_max_ratio": 0}
 
     def relax(self, *a, **kw):
         self.calls["relax"] += 1
@@ -93,9 +93,15 @@ class CountingBackend(CpuBackend):
         self.calls["max_ratio"] += 1
         return super().max_ratio(*a, **kw)
 
+    def stress_and_max_ratio(self, *a, **kw):
+        self.calls["stress_and_max_ratio"] += 1
+        return super().stress_and_max_ratio(*a, **kw)
+
 
 def test_protocol_relaxes_and_ranks_through_its_backend(monkeypatch, make_network):
-    """Catches: the protocol calling fire.relax or mechanics.max_ratio directly, past the backend."""
+    """Catches: the protocol calling fire.relax or mechanics.max_ratio (or
+    bond_summary) directly, past the backend: every relaxation but the one at
+    rest is followed by one backend call for the stress and the top ratio."""
     engine = CountingBackend()
     monkeypatch.setattr(qs_module, "make_backend", lambda name: engine)
     net = make_network(size=8, occupation=0.9, seed=2)
@@ -103,7 +109,7 @@ def test_protocol_relaxes_and_ranks_through_its_backend(monkeypatch, make_networ
     records = list(quasistatic(net, ProtocolOptions(max_breaks=5), st))
     assert engine.calls["relax"] == st.relaxations > 1
     n_steps = sum(isinstance(r, StepRecord) for r in records)
-    assert engine.calls["max_ratio"] >= n_steps - 1 > 0
+    assert engine.calls["stress_and_max_ratio"] == st.relaxations - 1 >= n_steps - 1 > 0
 
 
 # --- the JAX backend on JAX's CPU device -------------------------------------------------------
