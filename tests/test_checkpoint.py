@@ -310,7 +310,7 @@ def test_a_checkpoint_of_another_schema_version_is_refused(tmp_path, chain, writ
     assert "\n" not in msg and str(path) in msg
     stored = 1 if written_by is None else checkpoint_module.SCHEMA_VERSION + 5
     assert f"schema version {stored} " in msg
-    assert f"reads schema version {checkpoint_module.SCHEMA_VERSION} only" in msg
+    assert "reads schema versions 3, 4 only" in msg
     assert f"netfrac {__version__}" in msg
     assert (f"netfrac {written_by}" if written_by else "an earlier netfrac") in msg
 
@@ -421,14 +421,61 @@ def test_a_flipped_bit_in_a_checkpoint_attribute_is_detected(tmp_path):
     n_broken turned into another digit, still valid JSON) is caught by the
     attributes' sha256.
 
-    Catches: not verifying ``attrs_sha256`` on reading (the comparison with
-    ``_attrs_digest(f)`` dropped from ``read_checkpoint``)."""
+    Catches: not verifying the root ``sha256`` on reading (the comparison
+    with ``file_digest(f)`` dropped from ``read_checkpoint``)."""
     ckpt, _ = _checkpointed_run(tmp_path)
     state = read_checkpoint(ckpt)[4]
     needle = f'"n_broken": {state.n_broken},'.encode()
     raw = ckpt.read_bytes()
     assert raw.count(needle) == 1
     _flip_bit(ckpt, raw.index(needle) + len(b'"n_broken": '), bit=2)  # "1" -> "5"
+    with pytest.raises(RunFileError, match="corrupt checkpoint"):
+        read_checkpoint(ckpt)
+
+
+@pytest.mark.parametrize("name", ["state/positions", "records/breaks/bond"])
+def test_a_value_rewritten_in_place_is_detected(tmp_path, name):
+    """A checkpoint array changed through HDF5 itself (valid file, a fresh
+    Fletcher-32 for the new values, the layout and attributes untouched) is
+    refused by the dataset's sha256: no resume from a silently different
+    state.  Schema 3 checkpoints missed this.
+
+    Catches: datasets read without their sha256 (``read = read_dataset``
+    replaced by plain ``d[()]`` for schema 4)."""
+    ckpt, _ = _checkpointed_run(tmp_path)
+    with h5py.File(ckpt, "r+") as f:
+        d = f[name]
+        d[0] = d[0] + (1 if d.dtype.kind in "iu" else 1e-3)
+    with pytest.raises(RunFileError, match="corrupt checkpoint"):
+        read_checkpoint(ckpt)
+
+
+def _as_schema_3(path):
+    """Turn a checkpoint into the schema 3 layout in place: no per-dataset
+    sha256, ``attrs_sha256`` instead of the root ``sha256``."""
+    with h5py.File(path, "r+") as f:
+        f.visititems(lambda _, obj: obj.attrs.__delitem__("sha256")
+                     if isinstance(obj, h5py.Dataset) and "sha256" in obj.attrs else None)
+        del f.attrs["sha256"]
+        f.attrs["schema_version"] = 3
+        f.attrs["attrs_sha256"] = checkpoint_module._attrs_digest(f)
+
+
+def test_a_schema_3_checkpoint_is_still_read_with_its_checks(tmp_path):
+    """A checkpoint written by the netfrac before schema 4 (the run in
+    flight across an upgrade) still resumes to the same state, and its own
+    attribute digest is still checked.
+
+    Catches: schema 3 dropped from READABLE_SCHEMAS (refused); its
+    ``attrs_sha256`` not compared (the flipped attribute read back)."""
+    ckpt, _ = _checkpointed_run(tmp_path)
+    state = read_checkpoint(ckpt)[4]
+    _as_schema_3(ckpt)
+    again = read_checkpoint(ckpt)[4]
+    assert dataclasses.asdict(again).keys() == dataclasses.asdict(state).keys()
+    assert np.array_equal(again.positions, state.positions) and again.n_broken == state.n_broken
+    with h5py.File(ckpt, "r+") as f:
+        f.attrs["elapsed"] = float(f.attrs["elapsed"]) + 1.0
     with pytest.raises(RunFileError, match="corrupt checkpoint"):
         read_checkpoint(ckpt)
 

@@ -11,11 +11,11 @@ refused.  Both files are written atomically; the ``complete`` attribute is
 written last.  :func:`checkpoint_files` lists both files of a run, for the
 code that deletes them once the run file is written.
 
-Checkpoint layout (schema version 3)::
+Checkpoint layout (schema version 4)::
 
     /            attrs: format="netfrac-checkpoint", schema_version, netfrac_version,
                         parameters (JSON), elapsed, network_file (the sidecar's name),
-                        network_sha256, attrs_sha256, complete
+                        network_sha256, sha256, complete
     /records/    steps/ and breaks/, one dataset per record field
     /state/      one dataset per array field of ProtocolState that is not None
                  attrs: arrays (JSON {field: dtype string, or null for None}),
@@ -27,14 +27,19 @@ Network sidecar layout::
                         network_sha256, complete
     /network/    the static network (as in the run file)
 
-Checksums: every dataset of the checkpoint is chunked with HDF5's Fletcher-32
-filter (a flipped bit in its data fails the read); ``attrs_sha256`` is the
-SHA-256 of every other attribute (root and ``/state``) and of every
-dataset's path, dtype and shape, in canonical JSON; the sidecar's network is
-re-hashed on reading and compared with both files' ``network_sha256``
-(:func:`network_digest`: SHA-256 over every compared field of the Network).
-A mismatch is a :class:`RunFileError` ("corrupt checkpoint", "corrupt
-network file", or "belongs to another run").
+Checksums, the run file's (:mod:`netfrac.io.runfile`): every dataset has
+HDF5's Fletcher-32 filter and a ``sha256`` attribute of its values
+(:func:`~netfrac.io.runfile.create_dataset`, checked by
+:func:`~netfrac.io.runfile.read_dataset`: this catches values rewritten in
+place, which get a fresh Fletcher-32, and a damaged chunk index); the root
+``sha256`` is :func:`~netfrac.io.runfile.file_digest` over every other
+attribute and the layout.  The sidecar's network is re-hashed on reading and
+compared with both files' ``network_sha256`` (:func:`network_digest`:
+SHA-256 over every compared field of the Network).  A mismatch is a
+:class:`RunFileError` ("corrupt checkpoint", "corrupt network file", or
+"belongs to another run").  Schema 3 checkpoints (Fletcher-32 and an
+``attrs_sha256`` of the attributes and layout, no per-dataset sha256) are
+still read, with those checks, so that runs in flight survive an upgrade.
 
 The state is written and read by iterating ``dataclasses.fields(ProtocolState)``,
 so a field added to ProtocolState is checkpointed without a change here, as
@@ -66,14 +71,16 @@ from .._files import atomic_path
 from ..errors import RunFileError
 from ..network import Network
 from ..protocol import EndRecord, ProtocolState
-from .runfile import read_network_group, write_network_group
+from .runfile import create_dataset, file_digest, read_dataset, read_network_group, seal, write_network_group
 
 FORMAT = "netfrac-checkpoint"
 NETWORK_FORMAT = "netfrac-checkpoint-network"
 #: layout of the file (see the module docstring); 1: the unversioned layout
 #: before it, with the state's fields copied by hand; 2: the network in every
-#: checkpoint, no checksums
-SCHEMA_VERSION = 3
+#: checkpoint, no checksums; 3: Fletcher-32 and a digest of the attributes only
+SCHEMA_VERSION = 4
+#: the schema versions this netfrac reads (3 with its own, weaker checks)
+READABLE_SCHEMAS = (3, 4)
 
 _SCALARS = {float: "float", int: "int", bool: "bool", str: "str"}
 
@@ -207,14 +214,7 @@ def _encode_state(state) -> tuple[dict, dict, dict]:
     return datasets, arrays, values
 
 
-def _dataset(g, name, data) -> None:
-    """A dataset with the Fletcher-32 checksum filter (chunked; a 0-d array,
-    which HDF5 cannot chunk, is written plain)."""
-    data = np.asarray(data)
-    g.create_dataset(name, data=data, fletcher32=data.ndim > 0)
-
-
-def _read_state(g, path: Path):
+def _read_state(g, path: Path, read=read_dataset):
     arrays = json.loads(g.attrs["arrays"])
     values = json.loads(g.attrs["values"])
     spec = _state_fields(ProtocolState)
@@ -238,7 +238,7 @@ def _read_state(g, path: Path):
                     raise ValueError(f"state field {f.name!r} is None")
                 value = None
             else:
-                value = np.ascontiguousarray(np.asarray(g[f.name][()]).astype(np.dtype(dtype), copy=False))
+                value = np.ascontiguousarray(np.asarray(read(g[f.name])).astype(np.dtype(dtype), copy=False))
         else:
             if f.name not in values:
                 raise ValueError(f"state field {f.name!r} is stored as an array, not a value")
@@ -261,7 +261,8 @@ def _plain(value):
 
 
 def _attrs_digest(f) -> str:
-    """SHA-256 over the checkpoint's attributes (all but ``attrs_sha256`` and
+    """Schema 3's digest (verified when such a checkpoint is read): SHA-256
+    over the checkpoint's attributes (all but ``attrs_sha256`` and
     ``complete``, root and ``/state``) and the path, dtype and shape of every
     dataset, as canonical JSON."""
     content = {"/": {k: _plain(v) for k, v in f.attrs.items() if k not in ("attrs_sha256", "complete")}}
@@ -330,13 +331,13 @@ def write_checkpoint(path, *, parameters: dict, network: Network, steps: dict, b
             for kind, cols in (("steps", steps), ("breaks", breaks)):
                 g = f.create_group(f"records/{kind}")
                 for name, col in cols.items():
-                    _dataset(g, name, col)
+                    create_dataset(g, name, col)
             g = f.create_group("state")
             for name, value in datasets.items():
-                _dataset(g, name, value)
+                create_dataset(g, name, value)
             g.attrs["arrays"] = json.dumps(arrays)
             g.attrs["values"] = json.dumps(values)
-            f.attrs["attrs_sha256"] = _attrs_digest(f)
+            seal(f)
             f.attrs["complete"] = True
     return path
 
@@ -387,21 +388,28 @@ def read_checkpoint(path):
             if f.attrs.get("format") != FORMAT:
                 raise RunFileError(f"{path}: not a netfrac checkpoint")
             schema = _attr(f, "schema_version")
-            if schema != SCHEMA_VERSION:
+            if schema not in READABLE_SCHEMAS:
                 written_by = _attr(f, "netfrac_version")
                 raise RunFileError(
                     f"{path}: checkpoint schema version {1 if schema is None else schema} "
                     f"(written by {f'netfrac {written_by}' if written_by else 'an earlier netfrac'}), "
-                    f"but netfrac {__version__} reads schema version {SCHEMA_VERSION} only: "
+                    f"but netfrac {__version__} reads schema versions "
+                    f"{', '.join(map(str, READABLE_SCHEMAS))} only: "
                     f"resume it with the netfrac that wrote it, or start the run again"
                 )
             if not bool(f.attrs.get("complete", False)):
                 raise RunFileError(f"{path}: not a complete netfrac checkpoint")
-            if _plain(f.attrs.get("attrs_sha256")) != _attrs_digest(f):
+            if schema == 3:
+                sound = _plain(f.attrs.get("attrs_sha256")) == _attrs_digest(f)
+                read = lambda d: d[()]  # noqa: E731 (schema 3: no per-dataset sha256)
+            else:
+                sound = _plain(f.attrs.get("sha256")) == file_digest(f)
+                read = read_dataset
+            if not sound:
                 raise RunFileError(f"{path}: corrupt checkpoint (its attributes do not match their sha256)")
-            steps = {k: v[()] for k, v in f["records/steps"].items()}
-            breaks = {k: v[()] for k, v in f["records/breaks"].items()}
-            state = _read_state(f["state"], path)
+            steps = {k: read(v) for k, v in f["records/steps"].items()}
+            breaks = {k: read(v) for k, v in f["records/breaks"].items()}
+            state = _read_state(f["state"], path, read)
             parameters = json.loads(f.attrs["parameters"])
             elapsed = float(f.attrs["elapsed"])
             digest = str(_plain(f.attrs["network_sha256"]))
