@@ -289,7 +289,6 @@ def test_cholesky_refuses_an_indefinite_matrix():
     sel = np.flatnonzero(intact)
     with pytest.raises(FactorizationFailed):
         ws.solver.factor(ws.pattern.values(newton._block_entries(pos, box, net, sel, ws, True), sel, 1e-12))
-    ws.shift = 1e-12
     res = newton.relax(pos, box, net, intact, FireOptions(f_rms=1e-10), ws)
     assert res.converged and ws.stats.failed_factorizations >= 1 and ws.stats.fire_fallbacks == 0
 
@@ -321,3 +320,29 @@ def test_polish_takes_few_newton_steps_after_fire():
     before = ws.stats.factorizations
     assert newton.polish(loose, box, net, intact, FireOptions(f_rms=1e-4), ws).converged
     assert ws.stats.factorizations == before
+
+
+def test_a_relaxation_is_a_pure_function_of_its_start():
+    """Relaxing the same start twice with one workspace, after other
+    relaxations, gives bit-identical positions and counts: no
+    state carried from one relaxation to the next (a resumed run, with a
+    fresh workspace, must be the run it would have been).
+
+    Catches: the Levenberg-Marquardt shift remembered across relaxations
+    (the second relaxation starts from another shift: other iterates).
+    """
+    net = build_network(NetworkSpec(size=12, occupation=0.8, seed=2))
+    start, box = _strained(net, 3, 0.01, tilt=False, stretch=1.02)
+    intact = np.ones(net.N_in, bool)
+    opts = FireOptions(f_rms=1e-9)
+    ws = newton.NewtonWorkspace(net)
+    other, obox = _strained(net, 9, 0.03, tilt=False, stretch=0.98)
+    newton.relax(other, obox, net, intact, opts, ws)
+    first = start.copy()
+    r1 = newton.relax(first, box, net, intact, opts, ws)
+    again = start.copy()  # right after a relaxation that ended on a small shift
+    r2 = newton.relax(again, box, net, intact, opts, ws)
+    fresh = start.copy()
+    r3 = newton.relax(fresh, box, net, intact, opts, newton.NewtonWorkspace(net))
+    assert r1.converged and r1 == r2 == r3
+    assert np.array_equal(first, again) and np.array_equal(first, fresh)

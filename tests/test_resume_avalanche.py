@@ -32,6 +32,8 @@ CASES = {
     "diluted": (DILUTED, ProtocolOptions()),
     "diluted-active-decade-affine": (DILUTED, ProtocolOptions(active_radius=2, active_max_fraction=1.0,
                                                              onset="decade", predictor="affine")),
+    #: Newton strain steps: a resumed run builds a fresh Newton workspace
+    "diluted-newton": (DILUTED, ProtocolOptions(strain_minimizer="newton")),
 }
 
 

@@ -21,8 +21,12 @@ Two solvers, chosen by name (``ProtocolOptions.newton_solver``):
   1.0 s and 8.6 M); a zero pivot raises :class:`FactorizationFailed`.
 
 Measured on the project's 2-core VM (one core), a strain step's Hessian
-(L = 256, 131 072 coordinates): CHOLMOD 0.13-0.23 s numeric (0.1 s
-symbolic, once), SuperLU 1.0-2.7 s.
+(L = 256, 131 072 coordinates): CHOLMOD 0.13-0.35 s numeric (0.1 s
+symbolic, once; building the pattern in NumPy 0.5-1.5 s, once), SuperLU
+1.0-2.7 s; at L = 512, CHOLMOD 1.9 s.  CHOLMOD's own ordering (AMD here:
+cvxopt's CHOLMOD has no METIS) was as good as a geometric nested dissection
+of the lattice tried against it (0.23 against 0.33 s at L = 256, 1.9
+against 2.0 s at L = 512), so no ordering of ours is used.
 """
 
 from __future__ import annotations

@@ -21,8 +21,11 @@ floppy modes held only at higher order) and what has negative curvature (the
 geometric term of compressed bonds): a failed factorization (not positive
 definite) or a step the line search had to cut below 1/4 raises it tenfold, a
 full step lowers it tenfold, down to 1e-12, so that near a minimum the
-convergence is quadratic; the shift a relaxation needed first is where the
-next one starts.  The step is globalized by a backtracking (Armijo) line
+convergence is quadratic.  Every relaxation starts at :data:`SHIFT_START`:
+a relaxation is a pure function of its start, so that a run resumed from a
+checkpoint is the run it would have been (remembering the previous
+relaxation's shift was measured to save at most one failed factorization
+per relaxation).  The step is globalized by a backtracking (Armijo) line
 search on the energy; the energy change is computed bond by bond from the
 step itself (no cancellation of two large totals), so the line search stays
 meaningful at F_RMS = 1e-10.
@@ -86,14 +89,14 @@ class NewtonWorkspace:
     :class:`Workspace` (frozen coordinates, used by the fallback), the COO
     index pattern of every bond's four d x d blocks, the factorization
     (``solver``: one of :data:`NEWTON_SOLVERS`; its symbolic analysis is
-    built on first use and kept), the shift to start from, and the counters."""
+    built on first use and kept), and the counters; nothing in it changes
+    what a relaxation computes."""
 
     def __init__(self, network, frozen_dofs=None, workspace: Workspace | None = None,
                  solver: str = "cholmod"):
         check_solver(solver)
         self.solver_name = solver
         self._solver = None
-        self.shift = SHIFT_START
         self.network = network
         self.fire = workspace if workspace is not None else Workspace(network, frozen_dofs)
         if self.fire.network is not network:
@@ -150,8 +153,7 @@ def hessian(positions, box, network, intact, ws: NewtonWorkspace | None = None, 
     if ws is None:
         ws = NewtonWorkspace(network)
     sel = np.flatnonzero(intact)
-    k = bond_blocks(bond_vectors(positions, box, network, sel), network.rest_length[sel], geometric)
-    data = (ws.sign[None, :, None, None] * k[:, None, :, :]).reshape(len(sel), -1)
+    data = _block_entries(positions, box, network, sel, ws, geometric)
     return sp.coo_matrix((data.ravel(), (ws.rows[sel].ravel(), ws.cols[sel].ravel())),
                          shape=(ws.n_dofs, ws.n_dofs)).tocsr()
 
@@ -208,8 +210,7 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
     keep = ws.pattern.keep
     x = positions.reshape(-1)
     e, rms, fmax = _measure(positions, box, network, intact, ws, forces)
-    mu = ws.shift
-    first = True
+    mu = SHIFT_START
     steps = 0
     while True:
         if not (np.isfinite(e) and np.isfinite(rms)):
@@ -238,9 +239,6 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
         if not (np.isfinite(slope) and slope > 0):
             mu *= 10
             continue
-        if first:
-            ws.shift = mu  # the shift this relaxation needed: where the next one starts
-            first = False
         step = np.zeros(ws.n_dofs)
         step[keep] = p_free
         step = step.reshape(positions.shape)
