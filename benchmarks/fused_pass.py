@@ -6,8 +6,9 @@ After every relaxation the protocol reads the stress and the top ratio r =
 s / lambda; after a break relaxed in an active region it also checks the
 forces of the whole network.  Before, each was its own pass over the bonds
 (``energy_forces``, ``stress_tensor``, ``max_ratio``); now one pass gives
-them (``mechanics.bond_summary``, bit-identical).  Median of 7, one process,
-the same stretched, noisy state; milliseconds of wall time.
+them (``mechanics.bond_summary``, bit-identical).  One process,
+the same stretched, noisy state; milliseconds of wall time, the best of 15 (the
+least disturbed by other work on a shared machine).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def main():
         intact = np.ones(net.N_in, bool)
         f = np.empty_like(pos)
         sep, fus, two, one = [], [], [], []
-        for k in range(8):
+        for k in range(16):
             t = time.perf_counter()
             mechanics.energy_forces(pos, box, net, intact, f)
             np.einsum("ij,ij->i", f, f)
@@ -55,7 +56,7 @@ def main():
                 fus.append(t2 - t1)
                 two.append(t3 - t2)
                 one.append(t4 - t3)
-        m = lambda x: 1e3 * float(np.median(x))  # noqa: E731
+        m = lambda x: 1e3 * float(np.min(x))  # noqa: E731
         print(f"{L:>5} {net.N_in:>8} | {m(sep):>32.1f} {m(fus):>9.1f} {m(sep) / m(fus):>5.2f} | "
               f"{m(two):>26.1f} {m(one):>9.1f} {m(two) / m(one):>5.2f}", flush=True)
 
