@@ -100,7 +100,7 @@ def one(L, p, f_rms, steps, superlu, eps0=0.01, d_eps=1e-3):
         a = start.copy()
         rows["fire"].append(_fire_row(a, box, net, intact, opts, ws))
         for key, nws in solvers.items():
-            fn = newton.polish if key == "polish" else newton.relax
+            fn = newton.fire_then_newton if key == "polish" else newton.relax
             rows[key].append(_newton_row(fn, start.copy(), box, net, intact, opts, nws))
         secant = a - affine
         pos = a

@@ -308,7 +308,7 @@ def test_polish_takes_few_newton_steps_after_fire():
     opts = FireOptions(f_rms=1e-10, max_iter=10_000_000)
     pos = pos0.copy()
     ws = newton.NewtonWorkspace(net, frozen)
-    res = newton.polish(pos, box, net, intact, opts, ws)
+    res = newton.fire_then_newton(pos, box, net, intact, opts, ws)
     _, rms, fmax = _measured(pos, box, net, intact, frozen)
     assert res.converged and rms <= 1e-10 and fmax <= 1e-10
     assert 1 <= ws.stats.factorizations <= 4 and ws.stats.fire_fallbacks == 0
@@ -318,7 +318,7 @@ def test_polish_takes_few_newton_steps_after_fire():
     assert np.abs(d - d.mean(axis=0)).max() < 1e-8
     loose = pos0.copy()
     before = ws.stats.factorizations
-    assert newton.polish(loose, box, net, intact, FireOptions(f_rms=1e-4), ws).converged
+    assert newton.fire_then_newton(loose, box, net, intact, FireOptions(f_rms=1e-4), ws).converged
     assert ws.stats.factorizations == before
 
 

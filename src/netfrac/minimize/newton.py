@@ -37,10 +37,12 @@ steps, FIRE finishes the relaxation from where Newton stopped (counted in
 :class:`NewtonStats`), so the result always meets the same criterion as a
 FIRE relaxation.
 
-:func:`polish` is FIRE to a loose tolerance (:data:`POLISH_FROM`) followed
-by a few Newton steps to the criterion: where the network is rigid the
-FIRE state is in Newton's quadratic basin, and two factorizations replace
-the hundreds of FIRE iterations each further decade of F_RMS costs.
+:func:`fire_then_newton` (the ``"polish"`` strain minimizer) is FIRE to a
+loose tolerance (:data:`POLISH_FROM`) followed by a few Newton steps to the criterion.  Where the network is rigid the
+FIRE state is in Newton's quadratic basin (2-3 factorizations to 1e-8),
+but measured side by side that is still slower than FIRE's own iterations,
+as Newton from the start is (``benchmarks/newton.py``; README, "Newton
+steps for strain increments"): neither is a default.
 """
 
 from __future__ import annotations
@@ -59,9 +61,9 @@ from .fire import FireOptions, RelaxResult, Workspace, relax as fire_relax
 
 #: default cap on Newton steps before FIRE takes over
 MAX_STEPS = 60
-#: :func:`polish`: FIRE relaxes to this F_RMS (or to the criterion, if looser) before Newton
+#: :func:`fire_then_newton`: FIRE relaxes to this F_RMS (or to the criterion, if looser) before Newton
 POLISH_FROM = 1e-5
-#: :func:`polish`: Newton steps before FIRE finishes instead
+#: :func:`fire_then_newton`: Newton steps before FIRE finishes instead
 POLISH_STEPS = 8
 #: the Levenberg-Marquardt shift: where the first relaxation starts, its floor and its ceiling
 SHIFT_START = 1e-6
@@ -268,7 +270,7 @@ def relax(positions, box, network, intact, options: FireOptions = FireOptions(),
                        res.rms_force, res.max_force)
 
 
-def polish(positions, box, network, intact, options: FireOptions = FireOptions(),
+def fire_then_newton(positions, box, network, intact, options: FireOptions = FireOptions(),
            workspace: NewtonWorkspace | None = None, *, relax_fire=None) -> RelaxResult:
     """FIRE to F_RMS = :data:`POLISH_FROM` (the criterion itself where that is
     looser), then at most :data:`POLISH_STEPS` Newton steps to ``options``'

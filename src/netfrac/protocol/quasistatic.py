@@ -329,7 +329,7 @@ def quasistatic(network, options: ProtocolOptions = ProtocolOptions(), state: Pr
         if opts.strain_minimizer == "newton":
             res = newton.relax(st.positions, st.box, network, st.intact, fire, newton_ws)
         else:
-            res = newton.polish(
+            res = newton.fire_then_newton(
                 st.positions, st.box, network, st.intact, fire, newton_ws,
                 relax_fire=lambda pos, loose: engine.relax(pos, st.box, network, st.intact,
                                                            FireParams.from_options(loose), ws))
