@@ -38,8 +38,9 @@ steps, FIRE finishes the relaxation from where Newton stopped (counted in
 FIRE relaxation.
 
 :func:`fire_then_newton` (the ``"polish"`` strain minimizer) is FIRE to a
-loose tolerance (:data:`POLISH_FROM`) followed by a few Newton steps to the criterion.  Where the network is rigid the
-FIRE state is in Newton's quadratic basin (2-3 factorizations to 1e-8),
+loose tolerance (:data:`POLISH_FROM`) followed by a few Newton steps to the
+criterion.  Where the network is rigid the FIRE state is in Newton's
+quadratic basin (2-3 factorizations to 1e-8),
 but measured side by side that is still slower than FIRE's own iterations,
 as Newton from the start is (``benchmarks/newton.py``; README, "Newton
 steps for strain increments"): neither is a default.
