@@ -142,6 +142,25 @@ def wait_for(condition, timeout=120.0, proc=None):
     return False
 
 
+def written_claim(locks, proc):
+    """The record of the first claim in ``locks`` whose holder has written it
+    (a lock is created empty with O_EXCL, then filled: reading it in between
+    gives an empty file, which the claims code judges by age)."""
+    found = {}
+
+    def ready():
+        for lock in locks.glob("*.lock"):
+            try:
+                found["claim"] = json.loads(lock.read_text())
+                return True
+            except (OSError, ValueError):
+                continue
+        return False
+
+    assert wait_for(ready, proc=proc)
+    return found["claim"]
+
+
 def events(directory, kind=None):
     ev = claims.read_events(directory)
     return [e for e in ev if kind is None or e["event"] == kind]
@@ -405,9 +424,7 @@ def test_a_killed_worker_costs_only_its_run(tmp_path, reference):
     spec = spec_in(tmp_path)
     with Started(cli(tmp_path / "c.toml")) as proc:
         locks = spec.output / "claims"
-        assert wait_for(lambda: len(list(locks.glob("*.lock"))) >= 1, proc=proc)
-        lock = next(locks.glob("*.lock"))
-        victim = json.loads(lock.read_text())
+        victim = written_claim(locks, proc)
         assert victim["pid"] in descendants(proc.pid)
         os.kill(victim["pid"], signal.SIGKILL)
         out, err = proc.communicate(timeout=300)
